@@ -1,0 +1,39 @@
+# Two entry points: `make demo` (the main job) and `make test` (every test and the linters).
+# Each creates or updates the project-local virtual environment first, idempotently.
+
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# Discovery stays on this host unless the user says otherwise.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH),)
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: all venv demo test lint bench clean
+
+all: test
+
+venv: $(STAMP)
+
+$(STAMP): requirements-ros-pypi.txt requirements-dev.txt setup.py package.xml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements-ros-pypi.txt -r requirements-dev.txt
+	$(PY) -m pip install --quiet -e .
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/resonant-ctrl design --lambda-factor 10
+
+test: $(STAMP)
+	$(PY) -m pytest -q test
+
+lint: $(STAMP)
+	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py
+
+bench: $(STAMP)
+	@echo 'no benchmarks yet'
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache

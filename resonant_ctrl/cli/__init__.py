@@ -1,0 +1,1 @@
+"""Command-line tools: the ``resonant-ctrl`` umbrella command and its subcommands."""

@@ -1,0 +1,1 @@
+"""ROS 2 nodes: thin wrappers that wire topics and call the library."""
