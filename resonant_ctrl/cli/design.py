@@ -1,0 +1,218 @@
+"""
+``resonant-ctrl design``: the analytic controller, its robustness and its discrete realisation.
+
+Examples::
+
+    resonant-ctrl design --lambda-factor 10
+    resonant-ctrl design --preset paper-printed --json
+    resonant-ctrl design --K 22.515 --T 0.0056409 --lambda 0.05 --period 4.8442 --plot bode.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+import numpy as np
+
+from resonant_ctrl.controller import (
+    default_tracking_gain, design_resonant, design_robustness, DiscreteResonant, discretize,
+    METHODS, MotorPlant, omega0_from_period, ResonantDesign, Robustness)
+from resonant_ctrl.controller.presets import PRESETS
+
+#: Default ω0: the paper's ω0² = 1.677 (its period of about 4.85 s).
+DEFAULT_OMEGA0 = PRESETS['paper'].omega0
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``design`` subcommand."""
+    parser = subparsers.add_parser(
+        'design', help='design the resonant controller and print its robustness figures',
+        description='Design the resonant controller C(s) of Mandic et al. for '
+                    'G(s) = K/(s(Ts+1)), print C(s) in zpk and parallel form, Ms/Mp/Mn and '
+                    'the discrete sections.')
+    parser.add_argument('--preset', choices=sorted(PRESETS),
+                        help='start from a named parameter set (paper: the stated parameters; '
+                             'paper-printed: the ones eqs. 9-10 follow from); other options '
+                             'override it')
+    parser.add_argument('--K', type=float, help='plant gain K [rad/(V s)] (default 22.515)')
+    parser.add_argument('--T', type=float, help='plant time constant T [s] (default 0.0056409)')
+    tuning = parser.add_mutually_exclusive_group()
+    tuning.add_argument('--lambda', dest='lam', type=float, help='tuning time constant [s]')
+    tuning.add_argument('--lambda-factor', type=float,
+                        help='lambda = factor * T (default 10, the paper)')
+    frequency = parser.add_mutually_exclusive_group()
+    frequency.add_argument('--omega0', type=float,
+                           help='resonant frequency [rad/s] (default sqrt(1.677), the paper)')
+    frequency.add_argument('--period', type=float, help='reference period [s]: omega0 = 2π/period')
+    parser.add_argument('--ts', type=float, default=1e-3, help='sample time [s] (default 0.001)')
+    parser.add_argument('--method', choices=METHODS, default='tustin_prewarp',
+                        help='discretisation method (default tustin_prewarp)')
+    parser.add_argument('--voltage-limit', type=float, default=None,
+                        help='motor voltage limit [V] for the anti-windup figures')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--plot', metavar='FILE.png',
+                        help='write Bode plots of C, L, S and T with Ms and Mp marked')
+    parser.set_defaults(handler=run)
+    return parser
+
+
+def _resolve(args: argparse.Namespace) -> tuple[MotorPlant, float, float]:
+    preset = PRESETS[args.preset] if args.preset else PRESETS['paper']
+    k = args.K if args.K is not None else preset.K
+    t = args.T if args.T is not None else preset.T
+    plant = MotorPlant(K=k, T=t)
+    if args.lam is not None:
+        lam = args.lam
+    else:
+        factor = args.lambda_factor if args.lambda_factor is not None else preset.lambda_factor
+        if not math.isfinite(factor) or factor <= 0:
+            raise ValueError(f'--lambda-factor must be a finite number > 0, got {factor!r}')
+        lam = factor * plant.T
+    if args.period is not None:
+        omega0 = omega0_from_period(args.period)
+    elif args.omega0 is not None:
+        omega0 = args.omega0
+    else:
+        omega0 = preset.omega0
+    return plant, lam, omega0
+
+
+def _pairs(values: np.ndarray) -> list[list[float]]:
+    return [[float(np.real(v)), float(np.imag(v))] for v in values]
+
+
+def report(design: ResonantDesign, figures: Robustness, discrete: DiscreteResonant,
+           voltage_limit: float | None) -> dict[str, Any]:
+    """Return the design as the JSON-ready dictionary that ``--json`` prints."""
+    pf = design.parallel()
+
+    def frequency(peak: Any) -> float | None:
+        return None if math.isinf(peak.frequency) else peak.frequency
+
+    sections = {
+        name: {'b': [s.b0, s.b1, s.b2], 'a': [1.0, s.a1, s.a2]}
+        for name, s in zip(('integrator', 'lag', 'resonant'), discrete.sections)
+    }
+    result = {
+        'plant': {'K': design.plant.K, 'T': design.plant.T},
+        'lambda': design.lam,
+        'omega0': design.omega0,
+        'etas': [design.etas.eta1, design.etas.eta2, design.etas.eta3, design.etas.eta4],
+        'zeros': _pairs(design.zeros),
+        'poles': _pairs(design.poles),
+        'gain': design.gain,
+        'partial_fractions': {
+            'integrator': pf.integrator,
+            'lag': {'num': [pf.lag_b1, pf.lag_b0], 'den': [1.0, pf.lag_pole]},
+            'resonant': {'num': [pf.res_c1, pf.res_c0], 'den': [1.0, 0.0, pf.omega0 ** 2]},
+        },
+        'Ms': figures.Ms.value, 'Ms_frequency': frequency(figures.Ms),
+        'Mp': figures.Mp.value, 'Mp_frequency': frequency(figures.Mp),
+        'Mn': figures.Mn.value, 'Mn_frequency': frequency(figures.Mn),
+        'discrete': {
+            'method': discrete.method,
+            'ts': discrete.ts,
+            'poles': _pairs(discrete.poles()),
+            'sections': sections,
+        },
+    }
+    if voltage_limit is not None:
+        result['discrete']['voltage_limit'] = voltage_limit
+        result['discrete']['back_calculation_gain'] = default_tracking_gain(discrete)
+    return result
+
+
+def _factor(root: complex) -> str:
+    if abs(root.imag) < 1e-12 * max(1.0, abs(root)):
+        re = root.real
+        if re == 0.0:
+            return 's'
+        return f'(s {"+" if re < 0 else "-"} {abs(re):.6g})'
+    if abs(root.real) < 1e-12 * abs(root):
+        return f'(s² + {abs(root) ** 2:.6g})'
+    sign = '+' if root.real < 0 else '-'
+    return f'(s² {sign} {abs(2 * root.real):.6g} s + {abs(root) ** 2:.6g})'
+
+
+def _product(roots: np.ndarray) -> str:
+    factors = []
+    for root in roots:
+        if root.imag < -1e-12 * max(1.0, abs(root)):
+            continue  # the conjugate of a pair already written
+        factors.append(_factor(complex(root)))
+    return ''.join(factors) or '1'
+
+
+def format_human(data: dict[str, Any], design: ResonantDesign) -> str:
+    """Return the human-readable design report."""
+    pf = data['partial_fractions']
+    d = data['discrete']
+    t = design.plant.T
+    lines = [
+        f'Plant      G(s) = {design.plant.K:.6g} / (s ({t:.6g} s + 1))',
+        f'Tuning     lambda = {design.lam:.6g} s ({design.lam / t:.4g} T), '
+        f'omega0 = {design.omega0:.6g} rad/s (omega0² = {design.omega0 ** 2:.6g}, '
+        f'period {2 * math.pi / design.omega0:.6g} s)',
+        'eta1..4    ' + ', '.join(f'{e:.6g}' for e in data['etas']),
+        '',
+        'C(s), zpk form (eq. 9)',
+        f'  {data["gain"]:.5g} {_product(design.zeros)} / '
+        f'({_product(design.poles[[0, 3, 1, 2]])})',
+        '',
+        'C(s), parallel form (eq. 10)',
+        f'  {pf["integrator"]:.7g}/s + ({pf["lag"]["num"][0]:.5g} s + {pf["lag"]["num"][1]:.7g})'
+        f'/(s + {pf["lag"]["den"][1]:.10g}) + ({pf["resonant"]["num"][0]:.7g} s + '
+        f'{pf["resonant"]["num"][1]:.7g})/(s² + {pf["resonant"]["den"][2]:.6g})',
+        '',
+        'Robustness',
+        f'  Ms = {data["Ms"]:.4f} at {data["Ms_frequency"]:.4g} rad/s   (max |S|, paper 1.36)',
+        f'  Mp = {data["Mp"]:.4f} at {data["Mp_frequency"]:.4g} rad/s   (max |T|, paper 1.48)',
+        f'  Mn = {data["Mn"]:.4f} '
+        + (f'at {data["Mn_frequency"]:.4g} rad/s' if data['Mn_frequency'] else 'as omega -> inf')
+        + '   (max |C S|)',
+        '',
+        f'Discrete   {d["method"]}, Ts = {d["ts"]:.6g} s; sections '
+        '(b0 + b1 z^-1 + b2 z^-2)/(1 + a1 z^-1 + a2 z^-2)',
+    ]
+    for name, section in d['sections'].items():
+        b, a = section['b'], section['a']
+        lines.append(f'  {name:<11} b = [{b[0]:.17g}, {b[1]:.17g}, {b[2]:.17g}]')
+        lines.append(f'  {"":<11} a = [1, {a[1]:.17g}, {a[2]:.17g}]')
+    poles = ', '.join(f'{abs(complex(*p)):.15g}∠{math.atan2(p[1], p[0]):.10g}'
+                      for p in d['poles'])
+    lines.append(f'  poles |z|∠angle: {poles}')
+    if 'voltage_limit' in d:
+        lines.append(f'  voltage limit ±{d["voltage_limit"]:g} V, back-calculation gain '
+                     f'{d["back_calculation_gain"]:.4g} rad/V')
+    return '\n'.join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``resonant-ctrl design``; exit code 2 on invalid parameters."""
+    try:
+        plant, lam, omega0 = _resolve(args)
+        design = design_resonant(plant, lam, omega0)
+        discrete = discretize(design, args.ts, args.method)
+        if args.voltage_limit is not None and not (math.isfinite(args.voltage_limit)
+                                                   and args.voltage_limit > 0):
+            raise ValueError(f'--voltage-limit must be a finite number > 0 [V], got '
+                             f'{args.voltage_limit!r}')
+    except ValueError as error:
+        print(f'resonant-ctrl design: error: {error}', file=sys.stderr)
+        return 2
+    figures = design_robustness(design)
+    data = report(design, figures, discrete, args.voltage_limit)
+    if args.plot:
+        from resonant_ctrl.controller.plots import bode_figure
+        bode_figure(design, figures, args.plot)
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        print(format_human(data, design))
+        if args.plot:
+            print(f'\nBode plots written to {args.plot}')
+    return 0

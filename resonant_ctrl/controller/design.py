@@ -1,0 +1,297 @@
+"""
+Analytic resonant-controller design for ``G(s) = K / (s (T s + 1))`` (the paper's eqs. 5-10).
+
+The target complementary sensitivity (eq. 5) is
+
+    T(s) = N(s) / D(s),  N(s) = 1 + η1 s + η2 s² + η3 s³ + η4 s⁴,  D(s) = (λ s + 1)² (T s + 1)⁴
+
+and the controller follows from ``C = T / (G (1 - T))`` (eq. 6). The four η are fixed by
+interpolation conditions on ``F(s) = D(s) - N(s)`` (the numerator of ``1 - T``):
+
+- ``F'(0) = 0``: a double zero of ``1 - T`` at ``s = 0``; one cancels the plant's integrator,
+  the other leaves the controller's integrator;
+- ``F(±iω0) = 0``: ``1 - T`` vanishes at ``±iω0``, so the controller has its resonant pair there;
+- ``N(-1/T) = 0``: ``T(s)`` and ``1 - T(s)`` both vanish at the plant pole, which the controller
+  cancels.
+
+Then ``F(s) = s² (s² + ω0²) (T s + 1) q(s)`` with ``q`` linear, and
+
+    C(s) = N(s) / (K s (s² + ω0²) q(s))      (eq. 8),  q(s) = T²λ (Tλ s + 2T + 3λ).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import control as ct
+import numpy as np
+
+from resonant_ctrl.controller.plant import MotorPlant, require_finite, require_positive
+
+#: Relative size of the polynomial-division remainder above which the design is rejected.
+_REMAINDER_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class Etas:
+    """The free parameters η1..η4 of the target ``T(s)`` (eq. 5)."""
+
+    eta1: float
+    eta2: float
+    eta3: float
+    eta4: float
+
+    def numerator(self) -> np.ndarray:
+        """Return ``N(s)`` coefficients, highest power first."""
+        return np.array([self.eta4, self.eta3, self.eta2, self.eta1, 1.0])
+
+
+@dataclass(frozen=True)
+class ParallelForm:
+    """
+    The controller as a sum of three branches (eq. 10).
+
+    ``C(s) = integrator / s + (lag_b1 s + lag_b0) / (s + lag_pole)
+    + (res_c1 s + res_c0) / (s² + omega0²)``.
+    """
+
+    integrator: float
+    lag_b1: float
+    lag_b0: float
+    lag_pole: float
+    res_c1: float
+    res_c0: float
+    omega0: float
+
+    def evaluate(self, s: complex | np.ndarray) -> complex | np.ndarray:
+        """Evaluate the sum of the branches at complex frequencies ``s``."""
+        return (self.integrator / s + (self.lag_b1 * s + self.lag_b0) / (s + self.lag_pole)
+                + (self.res_c1 * s + self.res_c0) / (s * s + self.omega0 ** 2))
+
+
+@dataclass(frozen=True)
+class ResonantDesign:
+    """
+    An analytic resonant controller for one joint.
+
+    Attributes
+    ----------
+    plant
+        The motor model the controller was designed for.
+    lam
+        The tuning time constant λ [s].
+    omega0
+        The resonant frequency [rad/s].
+    etas
+        The interpolation solution η1..η4.
+    num
+        Numerator of ``C(s)``, highest power first (degree 4).
+    den
+        Denominator of ``C(s)``, highest power first (degree 4), built from its exact factors
+        ``K s (s² + ω0²) q(s)``.
+    lag_factor
+        ``q(s) = (q1, q0)``.
+
+    """
+
+    plant: MotorPlant
+    lam: float
+    omega0: float
+    etas: Etas
+    num: np.ndarray
+    den: np.ndarray
+    lag_factor: tuple[float, float]
+
+    @property
+    def lag_pole(self) -> float:
+        """Return the magnitude of the real controller pole, ``q0/q1 = (2T + 3λ)/(Tλ)`` [rad/s]."""
+        q1, q0 = self.lag_factor
+        return q0 / q1
+
+    @property
+    def gain(self) -> float:
+        """High-frequency gain of the zpk form (eq. 9), ``C(s) → gain`` as ``s → ∞``."""
+        return self.num[0] / self.den[0]
+
+    @property
+    def zeros(self) -> np.ndarray:
+        """Zeros of ``C(s)``, sorted by real part; one is exactly the plant pole ``-1/T``."""
+        cubic, _ = np.polydiv(self.num, [self.plant.T, 1.0])
+        others = np.roots(cubic)
+        zeros = np.concatenate([others, [-1.0 / self.plant.T]])
+        return zeros[np.argsort(zeros.real)]
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Poles of ``C(s)``: exactly ``0``, ``±iω0`` and ``-q0/q1``."""
+        return np.array([0.0, 1j * self.omega0, -1j * self.omega0, -self.lag_pole])
+
+    def transfer_function(self) -> ct.TransferFunction:
+        """Return ``C(s)`` as a python-control transfer function (eq. 8)."""
+        return ct.tf(self.num, self.den)
+
+    def target_transfer_function(self) -> ct.TransferFunction:
+        """Return the target complementary sensitivity ``T(s)`` of eq. (5)."""
+        return ct.tf(self.etas.numerator(), target_denominator(self.plant.T, self.lam))
+
+    def frequency_response(self, s: complex | np.ndarray) -> complex | np.ndarray:
+        """Evaluate ``C(s)`` at complex frequencies ``s``."""
+        return np.polyval(self.num, s) / np.polyval(self.den, s)
+
+    def parallel(self) -> ParallelForm:
+        """
+        Return the partial-fraction decomposition of eq. (10).
+
+        Residues are evaluated at the exact poles, so the branches carry no root-finding error.
+        """
+        q1, q0 = self.lag_factor
+        k, w0, p = self.plant.K, self.omega0, self.lag_pole
+        n = self.num
+        integrator = np.polyval(n, 0.0) / (k * w0 ** 2 * q0)
+        b1 = self.gain
+        lag_residue = np.polyval(n, -p) / (k * (-p) * (p * p + w0 ** 2) * q1)
+        jw = 1j * w0
+        rho = np.polyval(n, jw) / (k * jw * 2.0 * jw * (q1 * jw + q0))
+        return ParallelForm(
+            integrator=float(integrator),
+            lag_b1=float(b1),
+            lag_b0=float(lag_residue + b1 * p),
+            lag_pole=float(p),
+            res_c1=float(2.0 * rho.real),
+            res_c0=float(-2.0 * w0 * rho.imag),
+            omega0=w0,
+        )
+
+
+def target_denominator(t: float, lam: float) -> np.ndarray:
+    """Return ``D(s) = (λ s + 1)² (T s + 1)⁴``, highest power first."""
+    d = np.polymul(np.polymul([lam, 1.0], [lam, 1.0]), [1.0])
+    for _ in range(4):
+        d = np.polymul(d, [t, 1.0])
+    return d
+
+
+def solve_etas(t: float, lam: float, omega0: float) -> Etas:
+    """
+    Solve the interpolation conditions for η1..η4.
+
+    The conditions ``F'(0) = 0``, ``F(iω0) = 0`` (real and imaginary parts) and ``N(-1/T) = 0``
+    are linear in η. The two conditions at ``iω0`` are divided by ``ω0²`` and ``ω0³`` after the
+    ``F'(0)`` condition is subtracted, which keeps the system well conditioned for small ω0.
+
+    Parameters
+    ----------
+    t
+        Plant time constant T [s].
+    lam
+        Tuning time constant λ [s].
+    omega0
+        Resonant frequency [rad/s].
+
+    Returns
+    -------
+    Etas
+        The solution.
+
+    """
+    d = target_denominator(t, lam)[::-1]  # d[k] multiplies s**k
+    w2 = omega0 * omega0
+    # Unknowns x = (η1, η2, η3, η4).
+    a = np.array([
+        [1.0, 0.0, 0.0, 0.0],                       # F'(0) = d1 - η1 = 0
+        [0.0, 1.0, 0.0, -w2],                       # Re F(iω0) / ω0²
+        [0.0, 0.0, 1.0, 0.0],                       # (Im F(iω0) / ω0 - F'(0)) / ω0²
+        [-t ** 3, t ** 2, -t, 1.0],                 # T⁴ N(-1/T) = 0
+    ])
+    rhs = np.array([
+        d[1],
+        d[2] - d[4] * w2 + d[6] * w2 * w2,
+        d[3] - d[5] * w2,
+        -t ** 4,
+    ])
+    eta = np.linalg.solve(a, rhs)
+    return Etas(*(float(x) for x in eta))
+
+
+def closed_form_etas(t: float, lam: float, omega0: float) -> Etas:
+    """
+    Return η1..η4 from the closed form, i.e. eq. (7) with its η2 misprint corrected.
+
+    The paper prints ``-2 T² λ² ω0²`` in η2; the interpolation conditions give ``-3 T² λ² ω0²``
+    (see docs/design.md).
+    """
+    w2 = omega0 * omega0
+    return Etas(
+        eta1=2 * lam + 4 * t,
+        eta2=-2 * t ** 3 * lam * w2 - 3 * t ** 2 * lam ** 2 * w2 + 6 * t ** 2 + 8 * t * lam
+        + lam ** 2,
+        eta3=-2 * t * (t ** 3 * lam * w2 + 2 * t ** 2 * lam ** 2 * w2 - 2 * t ** 2 - 6 * t * lam
+                       - 2 * lam ** 2),
+        eta4=-t ** 4 * lam ** 2 * w2 + t ** 4 + 6 * t ** 3 * lam + 3 * t ** 2 * lam ** 2,
+    )
+
+
+def paper_eq8(plant: MotorPlant, lam: float, omega0: float) -> ct.TransferFunction:
+    """Return ``C(s)`` typed in from the paper's closed form, eq. (8), for cross-checks."""
+    t, k, w2 = plant.T, plant.K, omega0 * omega0
+    cubic = [t * ((1 - lam ** 2 * w2) * t ** 2 + 6 * t * lam + 3 * lam ** 2),
+             -2 * t ** 3 * lam * w2 + (3 - 3 * lam ** 2 * w2) * t ** 2 + 6 * t * lam + lam ** 2,
+             3 * t + 2 * lam, 1.0]
+    num = np.polymul([t, 1.0], cubic)
+    den = np.polymul(np.polymul([k * t ** 2 * lam, 0.0], [1.0, 0.0, w2]),
+                     [t * lam, 2 * t + 3 * lam])
+    return ct.tf(num, den)
+
+
+def design_resonant(plant: MotorPlant, lam: float, omega0: float) -> ResonantDesign:
+    """
+    Design the resonant controller of the paper for ``plant``, λ and ω0.
+
+    Parameters
+    ----------
+    plant
+        The motor model ``K / (s (T s + 1))``.
+    lam
+        Tuning time constant λ [s], > 0: the closed loop has a double pole at ``-1/λ``.
+    omega0
+        Resonant frequency [rad/s], > 0: the fundamental of the reference.
+
+    Returns
+    -------
+    ResonantDesign
+        The controller, with exact poles at ``0``, ``±iω0`` and ``-(2T + 3λ)/(Tλ)``.
+
+    Raises
+    ------
+    ValueError
+        If λ or ω0 are not finite and positive, or the conditions have no consistent solution.
+
+    """
+    lam = require_positive('lambda', lam)
+    omega0 = require_finite('omega0', omega0)
+    if omega0 <= 0.0:
+        raise ValueError(
+            f'omega0 must be > 0 rad/s, got {omega0!r} (at 0 the resonant pair would merge '
+            'with the integrator into a triple pole at s = 0, which this design does not '
+            'realise)')
+    t = plant.T
+    etas = solve_etas(t, lam, omega0)
+    n = etas.numerator()
+    f = np.polysub(target_denominator(t, lam), n)
+    known = np.polymul(np.polymul([1.0, 0.0, 0.0], [1.0, 0.0, omega0 ** 2]), [t, 1.0])
+    q, remainder = np.polydiv(f, known)
+    scale = np.max(np.abs(f))
+    if np.max(np.abs(remainder)) > _REMAINDER_TOLERANCE * scale or len(q) != 2:
+        raise ValueError(
+            f'the interpolation conditions are inconsistent for T={t}, lambda={lam}, '
+            f'omega0={omega0}: 1 - T(s) does not factor as s²(s²+ω0²)(Ts+1)q(s)')
+    q1, q0 = float(q[0]), float(q[1])
+    den = np.polymul(np.polymul([plant.K, 0.0], [1.0, 0.0, omega0 ** 2]), [q1, q0])
+    return ResonantDesign(plant=plant, lam=lam, omega0=omega0, etas=etas, num=n, den=den,
+                          lag_factor=(q1, q0))
+
+
+def omega0_from_period(period: float) -> float:
+    """Return the fundamental ``2π / period`` [rad/s] of a periodic reference."""
+    return 2.0 * math.pi / require_positive('period', period)
