@@ -148,6 +148,14 @@ class DiscreteController:
         self._excess = u - v
         return u
 
+    def state(self) -> tuple[float, float, float, float, float]:
+        """Return a snapshot of the section states and the anti-windup excess."""
+        return (self._zi, self._zl, self._zr1, self._zr2, self._excess)
+
+    def load_state(self, state: tuple[float, float, float, float, float]) -> None:
+        """Continue from a state returned by :meth:`state` (bumpless re-tuning)."""
+        self._zi, self._zl, self._zr1, self._zr2, self._excess = (float(x) for x in state)
+
     def step_checked(self, error: float) -> float:
         """Like :meth:`step`, but reject a non-finite error with ``ValueError``."""
         return self.step(require_finite('error', error))

@@ -1,0 +1,42 @@
+# Parameters of the tracking graph (standard ROS 2 params file).
+# Every parameter, its unit and range: docs/parameters.md.
+# Shared values sit under /** so that each node that declares them gets the same ones.
+/**:
+  ros__parameters:
+    mode: lockstep            # lockstep | realtime
+    ellipse:                  # the tip reference (trajectory; motor_sim for the start pose)
+      semi_major: 0.2         # m  (paper)
+      semi_minor: 0.1         # m  (paper)
+      center: [0.0, 0.5, 0.2] # m, base frame; the ellipse lies in the plane z = 0.2
+      yaw: 0.0                # rad
+      speed: 0.2              # m/s along the curve (paper)
+      start_phase: 0.0        # rad
+    arm:                      # 3-joint anthropomorphic arm (ik; motor_sim for the start pose)
+      base_height: 0.3        # m
+      upper_arm: 0.4          # m
+      forearm: 0.4            # m
+      lower_limits: [-2.9, -1.6, -2.6]
+      upper_limits: [2.9, 1.6, 2.6]
+      elbow: up
+    joint1: {K: 22.515, T: 0.0056409, gear_ratio: 185.0}   # paper, eq. (4)
+    joint2: {K: 22.515, T: 0.0056409, gear_ratio: 632.0}
+    joint3: {K: 22.515, T: 0.0056409, gear_ratio: 140.0}
+
+controller:
+  ros__parameters:
+    joint1: {lambda: 0.056409, voltage_limit: 24.0}        # lambda = 10 T (paper)
+    joint2: {lambda: 0.056409, voltage_limit: 24.0}
+    joint3: {lambda: 0.056409, voltage_limit: 24.0}
+    omega0: 0.0               # rad/s; 0 = from /trajectory/omega0
+    ts: 0.001                 # s
+    method: tustin_prewarp
+    anti_windup: back_calculation
+    diagnostics_period: 1.0   # s
+
+motor_sim:
+  ros__parameters:
+    ts: 0.001
+    voltage_limit: 24.0
+    duration: 0.0             # s of simulated time; resonant-ctrl run sets it from --loops
+    timeout: 10.0
+    wait_for_subscribers: 2   # controller and ik; resonant-ctrl run adds the logger

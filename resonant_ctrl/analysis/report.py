@@ -1,0 +1,375 @@
+"""
+Analysis of a recorded run end to end, and its report (``report.md``, ``report.json``, PNGs).
+
+:func:`analyze` reads a bag and computes the per-loop table and the timing; :func:`write_report`
+writes the report folder, optionally beside a second run (``--compare``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+from resonant_ctrl.analysis.table import (
+    align,
+    Aligned,
+    load_run,
+    PAPER_TABLE1_MM,
+    RunData,
+    TopicNames,
+    tracking_table,
+    TrackingTable,
+    trajectory_period,
+)
+from resonant_ctrl.analysis.timing import Stats, timing_report, TimingReport
+from resonant_ctrl.bag.reader import Progress
+
+
+@dataclass
+class Analysis:
+    """Everything computed from one bag."""
+
+    run: RunData
+    aligned: Aligned
+    table: TrackingTable
+    timing: TimingReport
+    plots: list[Path] = field(default_factory=list)
+
+    @property
+    def path(self) -> Path:
+        """Return the bag's path."""
+        return self.run.path
+
+    @property
+    def truncated(self) -> bool:
+        """Return whether the bag was not closed (its last chunk is lost)."""
+        return self.run.truncated
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the JSON content of the report."""
+        return {
+            'bag': str(self.path),
+            'truncated': self.truncated,
+            'warnings': list(self.run.warnings),
+            'topics': {name: {'type': info.type_name, 'count': info.count}
+                       for name, info in sorted(self.run.topics.items())},
+            'run_metadata': {k: v for k, v in self.run.metadata.items() if k != 'rosbag2'},
+            'table': self.table.to_dict(),
+            'timing': self.timing.to_dict(),
+            'plots': [p.name for p in self.plots],
+        }
+
+
+def analyze(path: str | os.PathLike, period_s: float | None = None,
+            names: TopicNames = TopicNames(), progress: Progress | None = None,
+            late_threshold_s: float | None = None) -> Analysis:
+    """
+    Read a bag and compute its per-loop table and timing.
+
+    Parameters
+    ----------
+    path
+        Bag directory or ``.mcap`` file.
+    period_s
+        Trajectory period [s]; from ``/trajectory/omega0`` when ``None``.
+    names
+        Topic names.
+    progress
+        ``progress(done, total)`` while reading.
+    late_threshold_s
+        Latency above which a command is late [s]; one control period by default.
+
+    Returns
+    -------
+    Analysis
+        The results (no plots yet: see :func:`write_report`).
+
+    Raises
+    ------
+    resonant_ctrl.bag.reader.BagReadError
+        If the path is not a bag or lacks the tip topics (``MissingTopicsError``).
+    ValueError
+        If there is no period, or the tip topics share no stamp.
+
+    """
+    run = load_run(path, names, progress)
+    period, source = trajectory_period(run, period_s)
+    aligned = align(run)
+    return Analysis(run=run, aligned=aligned, table=tracking_table(aligned, period, source),
+                    timing=timing_report(run, late_threshold_s))
+
+
+# --------------------------------------------------------------------------------------------
+# text
+
+
+def _num(value: float | None, fmt: str = '.4g') -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return '–'
+    return format(value, fmt)
+
+
+def _joints(values: Sequence[float], fmt: str = '.3g') -> str:
+    return ' '.join(_num(v, fmt) for v in values) if values else '–'
+
+
+def _stats(stats: Stats | None, fmt: str = '.1f') -> str:
+    if stats is None:
+        return '–'
+    return f'{_num(stats.p50, fmt)} / {_num(stats.p99, fmt)} / {_num(stats.max, fmt)}'
+
+
+def table_rows(table: TrackingTable) -> list[list[str]]:
+    """
+    Return the per-loop table as text cells, header first.
+
+    Parameters
+    ----------
+    table
+        The per-loop figures.
+
+    Returns
+    -------
+    list[list[str]]
+        Rows of cells.
+
+    """
+    rows = [['loop', 'window [s]', 'samples', 'max [mm]', 'paper [mm]', 'max/paper',
+             'rms [mm]', 'joint max |e| [rad]', 'peak |V|']]
+    for loop in table.loops:
+        window = f'{loop.start_s:.3f}–{loop.end_s:.3f}' + ('' if loop.complete else ' (part)')
+        rows.append([
+            str(loop.loop), window, str(loop.samples), _num(loop.max_error_mm, '.5g'),
+            _num(loop.paper_max_error_mm, '.5g'), _num(loop.ratio_to_paper, '.3g'),
+            _num(loop.rms_error_mm), _joints(loop.joint_max_error_rad),
+            _num(loop.peak_voltage_max_v, '.3g')])
+    return rows
+
+
+def _text_table(rows: list[list[str]]) -> str:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return '\n'.join('  '.join(c.rjust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+
+
+def _md_table(rows: list[list[str]]) -> str:
+    def line(cells: list[str]) -> str:
+        return '| ' + ' | '.join(c.replace('|', '\\|') for c in cells) + ' |'
+
+    return '\n'.join([line(rows[0]), '|' + '---|' * len(rows[0])] + [line(r) for r in rows[1:]])
+
+
+def timing_rows(timing: TimingReport) -> list[list[str]]:
+    """
+    Return the per-topic timing as text cells, header first.
+
+    Parameters
+    ----------
+    timing
+        The timing figures.
+
+    Returns
+    -------
+    list[list[str]]
+        Rows of cells.
+
+    """
+    rows = [['topic', 'count', 'rate [Hz]', 'period [µs]', 'jitter log p50/p99/max [µs]',
+             'jitter stamp p50/p99/max [µs]', 'log−publish p50/p99/max [µs]']]
+    for t in timing.topics:
+        rows.append([t.topic, str(t.count), _num(t.rate_hz, '.1f'), _num(t.period_us, '.1f'),
+                     _stats(t.log_jitter_us), _stats(t.stamp_jitter_us),
+                     _stats(t.transport_us)])
+    return rows
+
+
+def control_lines(timing: TimingReport) -> list[str]:
+    """
+    Return the control-loop timing as lines of text.
+
+    Parameters
+    ----------
+    timing
+        The timing figures.
+
+    Returns
+    -------
+    list[str]
+        One fact a line; a single line saying so when there are no states and commands.
+
+    """
+    c = timing.control
+    if c is None:
+        return ['control loop: no stamped /joint_states and /motor_commands']
+    return [
+        f'control period (stamps): {_num(c.period_us, ".1f")} µs; states {c.states}, '
+        f'commands {c.commands}, answered {c.answered}',
+        f'state → command latency p50/p99/max: {_stats(c.latency_us)} µs',
+        f'late (> {_num(c.late_threshold_us, ".0f")} µs): {c.late}; missed (no command): '
+        f'{c.missed}; gaps in /joint_states: {c.gaps} ({c.gap_cycles} cycles); '
+        f'commands without a state: {c.unmatched_commands}',
+    ]
+
+
+def format_summary(analysis: Analysis) -> str:
+    """
+    Return the terminal summary: Table 1 beside the paper, then the timing.
+
+    Parameters
+    ----------
+    analysis
+        The results.
+
+    Returns
+    -------
+    str
+        Plain text.
+
+    """
+    table = analysis.table
+    head = (f'Table 1 — tip error per loop; period {table.period_s:.6g} s '
+            f'(ω0 = {table.omega0_rad_s:.6g} rad/s, from {table.period_source}); '
+            f'paper: loop 1 {PAPER_TABLE1_MM[0]} mm, loops 2+ {PAPER_TABLE1_MM[1]} mm')
+    parts = [head, _text_table(table_rows(table)), '', 'Timing',
+             _text_table(timing_rows(analysis.timing))]
+    parts += control_lines(analysis.timing)
+    return '\n'.join(parts)
+
+
+def compare_rows(a: Analysis, b: Analysis) -> list[list[str]]:
+    """
+    Return the side-by-side per-loop table of two runs, header first.
+
+    Parameters
+    ----------
+    a, b
+        The two runs.
+
+    Returns
+    -------
+    list[list[str]]
+        Rows of cells.
+
+    """
+    rows = [['loop', f'max [mm] {a.path.name}', f'max [mm] {b.path.name}', 'paper [mm]',
+             f'rms [mm] {a.path.name}', f'rms [mm] {b.path.name}']]
+    la = {loop.loop: loop for loop in a.table.loops}
+    lb = {loop.loop: loop for loop in b.table.loops}
+    for k in sorted(set(la) | set(lb)):
+        x, y = la.get(k), lb.get(k)
+        rows.append([str(k), _num(x.max_error_mm) if x else '–',
+                     _num(y.max_error_mm) if y else '–', _num((x or y).paper_max_error_mm),
+                     _num(x.rms_error_mm) if x else '–', _num(y.rms_error_mm) if y else '–'])
+    ca, cb = a.timing.control, b.timing.control
+    if ca is not None and cb is not None:
+        rows.append(['latency p50/p99/max [µs]', _stats(ca.latency_us), _stats(cb.latency_us),
+                     '', '', ''])
+        rows.append(['late / missed', f'{ca.late} / {ca.missed}', f'{cb.late} / {cb.missed}',
+                     '', '', ''])
+    return rows
+
+
+def render_markdown(analysis: Analysis, compare: Analysis | None = None) -> str:
+    """
+    Return ``report.md``.
+
+    Parameters
+    ----------
+    analysis
+        The results (with :attr:`Analysis.plots` filled for the figure links).
+    compare
+        A second run for the side-by-side table.
+
+    Returns
+    -------
+    str
+        Markdown.
+
+    """
+    run, table = analysis.run, analysis.table
+    lines = [f'# Tracking report: {analysis.path.name}', '',
+             f'- bag: `{analysis.path}`',
+             f'- duration (stamps): {table.duration_s:.3f} s, {len(table.loops)} loop(s) of '
+             f'{table.period_s:.6g} s (ω0 = {table.omega0_rad_s:.6g} rad/s, from '
+             f'`{table.period_source}`)',
+             f'- tip samples paired by stamp: {int(sum(lp.samples for lp in table.loops))}; '
+             f'reference without actual: {table.unpaired_reference}, actual without reference: '
+             f'{table.unpaired_actual}']
+    if analysis.truncated:
+        lines.append('- **the bag was not closed** (recording crashed or was killed): only its '
+                     'complete chunks were read')
+    for text in run.warnings:
+        lines.append(f'- warning: {text}')
+    lines += ['', '## Table 1: maximum tip error per loop', '',
+              f'The paper: loop 1 {PAPER_TABLE1_MM[0]} mm, loops 2, 3, 4, 5 … '
+              f'{PAPER_TABLE1_MM[1]} mm. Joint errors are measured − setpoint, joints '
+              f'{", ".join(table.joint_names) or "–"}.', '', _md_table(table_rows(table)), '',
+              '## Timing', '',
+              'Jitter is |Δt − T| between consecutive messages, T the nominal period (the mean '
+              'interval without gaps); "log" is the receive time of the recorder, "stamp" the '
+              'header stamp (sim time); log−publish is the transport delay.', '',
+              _md_table(timing_rows(analysis.timing)), '']
+    lines += [f'- {line}' for line in control_lines(analysis.timing)]
+    config = {k: v for k, v in run.metadata.items() if k != 'rosbag2'}
+    if config:
+        lines += ['', '## Run configuration (MCAP metadata)', '']
+        for name, values in sorted(config.items()):
+            lines.append(f'- `{name}`: ' + ', '.join(f'{k} = {v}' for k, v in values.items()))
+    if compare is not None:
+        lines += ['', f'## Comparison with {compare.path.name}', '',
+                  f'- other bag: `{compare.path}` (period {compare.table.period_s:.6g} s)', '',
+                  _md_table(compare_rows(analysis, compare))]
+    if analysis.plots:
+        lines += ['', '## Figures', '']
+        lines += [f'![{p.stem}]({p.name})' for p in analysis.plots]
+    return '\n'.join(lines) + '\n'
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """What :func:`write_report` wrote."""
+
+    folder: Path
+    markdown: Path
+    json: Path
+    plots: tuple[Path, ...]
+
+
+def write_report(analysis: Analysis, out_dir: str | os.PathLike,
+                 compare: Analysis | None = None, plots: bool = True) -> ReportFiles:
+    """
+    Write ``report.md``, ``report.json`` and (optionally) the PNGs into a folder.
+
+    Parameters
+    ----------
+    analysis
+        The results; its :attr:`Analysis.plots` is set to the figures written.
+    out_dir
+        The folder (created if missing).
+    compare
+        A second run for the side-by-side table.
+    plots
+        Whether to draw the figures.
+
+    Returns
+    -------
+    ReportFiles
+        The paths.
+
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if plots:
+        from resonant_ctrl.analysis.plots import make_plots
+        analysis.plots = make_plots(analysis.run, analysis.aligned, analysis.table, out)
+    data = analysis.to_dict()
+    if compare is not None:
+        data['compare'] = compare.to_dict()
+    md_path, json_path = out / 'report.md', out / 'report.json'
+    md_path.write_text(render_markdown(analysis, compare), encoding='utf-8')
+    json_path.write_text(json.dumps(data, indent=2, allow_nan=False) + '\n', encoding='utf-8')
+    return ReportFiles(folder=out, markdown=md_path, json=json_path,
+                       plots=tuple(analysis.plots))

@@ -1,0 +1,415 @@
+"""
+Per-loop tracking figures of a recorded run: the paper's Table 1 and more.
+
+The reference and actual tip positions are paired by header stamp (sim time), the run is cut
+into loops of one trajectory period starting at the first paired stamp, and each loop gets the
+maximum and RMS Cartesian tip error, the per-joint maximum error between ``/joint_setpoints`` and
+``/joint_states`` (paired by stamp, joints by name) and the peak motor voltage.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+import math
+import os
+from pathlib import Path
+from typing import Any
+import warnings
+
+import numpy as np
+
+from resonant_ctrl.bag.reader import BagReader, Progress, Series, TopicInfo
+
+#: Table 1 of the paper, maximum tip error per loop [mm]: loop 1, then loops 2, 3, 4, 5 ...
+PAPER_TABLE1_MM = (0.5408, 0.013606)
+
+
+def paper_max_error_mm(loop: int) -> float:
+    """
+    Return the paper's maximum tip error of a loop (Table 1).
+
+    Parameters
+    ----------
+    loop
+        Loop number, 1-based.
+
+    Returns
+    -------
+    float
+        0.5408 mm for loop 1, 0.013606 mm for every later loop.
+
+    """
+    return PAPER_TABLE1_MM[0] if loop <= 1 else PAPER_TABLE1_MM[1]
+
+
+@dataclass(frozen=True)
+class TopicNames:
+    """Topic names of the tracking graph (the defaults are the launch file's)."""
+
+    reference: str = '/tip/reference'
+    actual: str = '/tip/actual'
+    setpoints: str = '/joint_setpoints'
+    states: str = '/joint_states'
+    commands: str = '/motor_commands'
+    diagnostics: str = '/diagnostics'
+    clock: str = '/clock'
+    omega0: str = '/trajectory/omega0'
+
+    def required(self) -> tuple[str, ...]:
+        """Return the topics without which there is no Table 1."""
+        return self.reference, self.actual
+
+    def topics(self) -> tuple[str, ...]:
+        """Return every topic the analysis reads."""
+        return tuple(asdict(self).values())
+
+
+@dataclass
+class RunData:
+    """The arrays of one recorded run, as read from its bag."""
+
+    path: Path
+    names: TopicNames
+    series: dict[str, Series]
+    topics: dict[str, TopicInfo]
+    truncated: bool = False
+    warnings: list[str] = field(default_factory=list)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def get(self, topic: str) -> Series | None:
+        """Return a topic's series, or ``None`` when it is absent or empty."""
+        series = self.series.get(topic)
+        return series if series is not None and len(series) else None
+
+
+def load_run(path: str | os.PathLike, names: TopicNames = TopicNames(),
+             progress: Progress | None = None) -> RunData:
+    """
+    Read the topics of a tracking run from a bag.
+
+    Parameters
+    ----------
+    path
+        Bag directory or ``.mcap`` file.
+    names
+        Topic names.
+    progress
+        ``progress(done, total)`` while reading.
+
+    Returns
+    -------
+    RunData
+        The arrays.
+
+    Raises
+    ------
+    resonant_ctrl.bag.reader.BagReadError
+        If the path is not a bag.
+    resonant_ctrl.bag.reader.MissingTopicsError
+        If the tip reference or actual topic is missing.
+
+    """
+    reader = BagReader(path)
+    reader.require(*names.required())
+    series = reader.series(names.topics(), progress=progress)
+    return RunData(path=Path(path), names=names, series=series, topics=dict(reader.topics),
+                   truncated=reader.truncated, warnings=list(reader.warnings),
+                   metadata=reader.metadata_records())
+
+
+def trajectory_period(run: RunData, override_s: float | None = None) -> tuple[float, str]:
+    """
+    Return the trajectory period and where it came from.
+
+    Parameters
+    ----------
+    run
+        The run.
+    override_s
+        A period given by the user [s]; wins over the bag.
+
+    Returns
+    -------
+    tuple[float, str]
+        Period [s] and its source (``'--period'`` or the ω0 topic).
+
+    Raises
+    ------
+    ValueError
+        If there is no override and no usable ω0 in the bag.
+
+    """
+    if override_s is not None:
+        if not (override_s > 0 and math.isfinite(override_s)):
+            raise ValueError(f'the period must be a positive number of seconds, got {override_s}')
+        return float(override_s), '--period'
+    series = run.get(run.names.omega0)
+    if series is None or 'data' not in series.values:
+        raise ValueError(f'bag {run.path} has no {run.names.omega0} (std_msgs/Float64 ω0 in '
+                         'rad/s); pass the trajectory period with --period')
+    omega0 = float(series.values['data'][-1])
+    if not (omega0 > 0 and math.isfinite(omega0)):
+        raise ValueError(f'{run.names.omega0} holds ω0 = {omega0}, not a positive frequency; '
+                         'pass the trajectory period with --period')
+    return 2 * math.pi / omega0, run.names.omega0
+
+
+def _unique_by_stamp(series: Series) -> tuple[np.ndarray, np.ndarray]:
+    """Return sorted unique stamps and the index of each one's first message."""
+    stamps, index = np.unique(series.stamp_ns, return_index=True)
+    return stamps, index
+
+
+def _pair(a: Series, b: Series) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return common stamps and the message indices into ``a`` and ``b``."""
+    sa, ia = _unique_by_stamp(a)
+    sb, ib = _unique_by_stamp(b)
+    common, ka, kb = np.intersect1d(sa, sb, assume_unique=True, return_indices=True)
+    return common, ia[ka], ib[kb]
+
+
+def _column_order(reference: tuple[str, ...], other: tuple[str, ...], width: int) -> list[int]:
+    """Return the columns of ``other`` in the joint order of ``reference`` (by name if both)."""
+    if reference and other and set(reference[:width]) <= set(other):
+        return [other.index(name) for name in reference[:width]]
+    return list(range(width))
+
+
+@dataclass
+class Aligned:
+    """
+    A run's signals paired by stamp, times relative to the first paired tip stamp.
+
+    Attributes
+    ----------
+    t0_ns
+        The first paired tip stamp [ns]: loop 1 starts here.
+    tip_t
+        Paired tip stamps [s].
+    tip_reference, tip_actual
+        Tip positions [m], (N, 3).
+    tip_error
+        ``|actual - reference|`` [m].
+    joint_names
+        Joint order of the joint arrays.
+    joint_t, joint_error
+        Paired joint stamps [s] and ``state - setpoint`` [rad], (M, J).
+    command_t, voltage
+        ``/motor_commands`` stamps [s] and efforts (motor voltages) [V], (K, J).
+
+    """
+
+    t0_ns: int
+    tip_t: np.ndarray
+    tip_reference: np.ndarray
+    tip_actual: np.ndarray
+    tip_error: np.ndarray
+    joint_names: tuple[str, ...] = ()
+    joint_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    joint_error: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    command_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    voltage: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    unpaired_reference: int = 0
+    unpaired_actual: int = 0
+
+
+def align(run: RunData) -> Aligned:
+    """
+    Pair the run's reference/actual tips and setpoints/states by stamp.
+
+    Parameters
+    ----------
+    run
+        The run.
+
+    Returns
+    -------
+    Aligned
+        The paired arrays.
+
+    Raises
+    ------
+    ValueError
+        If the tip topics have no stamps in common.
+
+    """
+    names = run.names
+    ref, act = run.get(names.reference), run.get(names.actual)
+    if ref is None or act is None or ref.stamp_ns is None or act.stamp_ns is None:
+        raise ValueError(f'bag {run.path}: {names.reference} and {names.actual} must be '
+                         'non-empty geometry_msgs/PointStamped topics')
+    stamps, ir, ia = _pair(ref, act)
+    if not len(stamps):
+        raise ValueError(f'bag {run.path}: no stamp of {names.reference} matches one of '
+                         f'{names.actual}')
+    t0 = int(stamps[0])
+    p_ref = ref.values['point'][ir]
+    p_act = act.values['point'][ia]
+    out = Aligned(
+        t0_ns=t0, tip_t=(stamps - t0) * 1e-9, tip_reference=p_ref, tip_actual=p_act,
+        tip_error=np.linalg.norm(p_act - p_ref, axis=1),
+        unpaired_reference=len(np.unique(ref.stamp_ns)) - len(stamps),
+        unpaired_actual=len(np.unique(act.stamp_ns)) - len(stamps))
+
+    sp, st = run.get(names.setpoints), run.get(names.states)
+    if (sp is not None and st is not None and sp.stamp_ns is not None
+            and st.stamp_ns is not None):
+        common, i_sp, i_st = _pair(sp, st)
+        q_sp = sp.values['position'][i_sp]
+        q_st = st.values['position'][i_st]
+        width = min(q_sp.shape[1], q_st.shape[1])
+        order = _column_order(sp.names, st.names, width)
+        out.joint_names = sp.names[:width] or st.names[:width]
+        out.joint_t = (common - t0) * 1e-9
+        out.joint_error = q_st[:, order] - q_sp[:, :width]
+
+    cmd = run.get(names.commands)
+    if cmd is not None and cmd.stamp_ns is not None:
+        stamps, index = _unique_by_stamp(cmd)
+        effort = cmd.values['effort'][index]
+        width = out.joint_error.shape[1] if out.joint_names else effort.shape[1]
+        order = _column_order(out.joint_names, cmd.names, min(width, effort.shape[1]))
+        out.command_t = (stamps - t0) * 1e-9
+        out.voltage = effort[:, order]
+    return out
+
+
+@dataclass(frozen=True)
+class LoopStats:
+    """
+    Tracking figures of one loop (one trajectory period).
+
+    Attributes
+    ----------
+    loop
+        1-based loop number.
+    start_s, end_s
+        The loop's window relative to the first paired stamp [s].
+    samples
+        Paired tip samples in the window.
+    complete
+        Whether the recording covers the whole window.
+    max_error_mm, rms_error_mm
+        Maximum and RMS of the Cartesian tip error [mm].
+    joint_max_error_rad
+        Per joint, maximum ``|state - setpoint|`` [rad]; empty without joint topics, NaN for a
+        loop without joint samples.
+    peak_voltage_v
+        Per joint, maximum ``|motor voltage|`` [V]; empty without ``/motor_commands``.
+    paper_max_error_mm
+        The paper's Table 1 value for this loop.
+
+    """
+
+    loop: int
+    start_s: float
+    end_s: float
+    samples: int
+    complete: bool
+    max_error_mm: float
+    rms_error_mm: float
+    joint_max_error_rad: tuple[float, ...]
+    peak_voltage_v: tuple[float, ...]
+    paper_max_error_mm: float
+
+    @property
+    def peak_voltage_max_v(self) -> float:
+        """Return the largest peak voltage over the joints (NaN without commands)."""
+        finite = [v for v in self.peak_voltage_v if math.isfinite(v)]
+        return max(finite) if finite else math.nan
+
+    @property
+    def ratio_to_paper(self) -> float:
+        """Return ``max_error_mm / paper_max_error_mm``."""
+        return self.max_error_mm / self.paper_max_error_mm
+
+
+@dataclass(frozen=True)
+class TrackingTable:
+    """The per-loop figures of a run beside the paper's Table 1."""
+
+    period_s: float
+    period_source: str
+    t0_ns: int
+    duration_s: float
+    joint_names: tuple[str, ...]
+    loops: tuple[LoopStats, ...]
+    unpaired_reference: int = 0
+    unpaired_actual: int = 0
+
+    @property
+    def omega0_rad_s(self) -> float:
+        """Return the fundamental frequency 2π / period [rad/s]."""
+        return 2 * math.pi / self.period_s
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return plain data for JSON (NaN becomes ``None``)."""
+        def clean(value: Any) -> Any:
+            if isinstance(value, float) and not math.isfinite(value):
+                return None
+            if isinstance(value, (list, tuple)):
+                return [clean(v) for v in value]
+            if isinstance(value, dict):
+                return {k: clean(v) for k, v in value.items()}
+            return value
+
+        data = asdict(self)
+        data['omega0_rad_s'] = self.omega0_rad_s
+        data['paper_table1_mm'] = {'loop_1': PAPER_TABLE1_MM[0], 'loops_2_on': PAPER_TABLE1_MM[1]}
+        return clean(data)
+
+
+def _window_max(t: np.ndarray, values: np.ndarray, lo: float, hi: float) -> tuple[float, ...]:
+    """Return per column the max of ``|values|`` with ``lo <= t < hi`` (NaN if none)."""
+    if values.ndim != 2 or not values.shape[1]:
+        return ()
+    a, b = np.searchsorted(t, [lo, hi], side='left')
+    if b <= a:
+        return tuple([math.nan] * values.shape[1])
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', RuntimeWarning)  # an all-NaN column gives NaN
+        return tuple(float(v) for v in np.nanmax(np.abs(values[a:b]), axis=0))
+
+
+def tracking_table(aligned: Aligned, period_s: float, period_source: str = '') -> TrackingTable:
+    """
+    Split the run into loops of one period and compute the figures of each.
+
+    Parameters
+    ----------
+    aligned
+        The paired signals (:func:`align`).
+    period_s
+        Trajectory period [s].
+    period_source
+        Where the period came from, for the report.
+
+    Returns
+    -------
+    TrackingTable
+        One :class:`LoopStats` per loop that has paired tip samples.
+
+    """
+    t = aligned.tip_t
+    last = float(t[-1])
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    n_loops = int(last // period_s) + 1
+    loops = []
+    for k in range(n_loops):
+        lo, hi = k * period_s, (k + 1) * period_s
+        a, b = np.searchsorted(t, [lo, hi], side='left')
+        if b <= a:
+            continue
+        err_mm = aligned.tip_error[a:b] * 1e3
+        loops.append(LoopStats(
+            loop=k + 1, start_s=lo, end_s=hi, samples=int(b - a),
+            complete=last >= hi - 1.5 * dt,
+            max_error_mm=float(err_mm.max()),
+            rms_error_mm=float(np.sqrt(np.mean(err_mm ** 2))),
+            joint_max_error_rad=_window_max(aligned.joint_t, aligned.joint_error, lo, hi),
+            peak_voltage_v=_window_max(aligned.command_t, aligned.voltage, lo, hi),
+            paper_max_error_mm=paper_max_error_mm(k + 1)))
+    return TrackingTable(
+        period_s=period_s, period_source=period_source, t0_ns=aligned.t0_ns, duration_s=last,
+        joint_names=aligned.joint_names, loops=tuple(loops),
+        unpaired_reference=aligned.unpaired_reference, unpaired_actual=aligned.unpaired_actual)

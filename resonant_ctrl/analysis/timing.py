@@ -1,0 +1,290 @@
+"""
+Timing of a recorded run: rates, period jitter, state-to-command latency, missed cycles.
+
+Two clocks are in a bag: the log time (when the recorder received a message, wall clock) and
+the header stamp (sim time, set by the sender). Period jitter is ``|Δt - T|`` of consecutive
+messages on both clocks, T the nominal period (:func:`nominal_period`). The control loop's
+latency is the log time of a ``/motor_commands`` message minus the log time of the
+``/joint_states`` message with the same stamp (the command answers that state); both are
+received by the same recorder, so its own delay cancels out to first order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+import math
+from typing import Any, Iterable
+
+import numpy as np
+
+from resonant_ctrl.analysis.table import RunData
+
+#: A stamp interval above this many nominal periods counts as a gap.
+GAP_FACTOR = 1.5
+
+
+@dataclass(frozen=True)
+class Stats:
+    """Summary of a sample: count, mean, median, 99th percentile and maximum."""
+
+    count: int
+    mean: float
+    p50: float
+    p99: float
+    max: float  # noqa: A003 - the statistic's name
+
+    @classmethod
+    def of(cls, values: Iterable[float] | np.ndarray, scale: float = 1.0) -> Stats | None:
+        """
+        Summarise values, multiplied by ``scale``; ``None`` for an empty sample.
+
+        Parameters
+        ----------
+        values
+            The sample.
+        scale
+            Unit factor (e.g. ``1e-3`` for ns to µs).
+
+        Returns
+        -------
+        Stats or None
+            The summary (percentiles by linear interpolation, as :func:`numpy.percentile`).
+
+        """
+        data = np.asarray(values, dtype=float) * scale
+        if not data.size:
+            return None
+        p50, p99 = np.percentile(data, [50, 99])
+        return cls(int(data.size), float(data.mean()), float(p50), float(p99), float(data.max()))
+
+
+@dataclass(frozen=True)
+class TopicTiming:
+    """
+    Rate and jitter of one topic (times in µs).
+
+    Attributes
+    ----------
+    topic
+        Topic name.
+    count
+        Messages.
+    rate_hz
+        Messages per second of log time.
+    period_us
+        Nominal log-time interval (:func:`nominal_period`).
+    log_jitter_us
+        ``|Δlog - period|``.
+    stamp_period_us, stamp_jitter_us
+        The same on header stamps (``None`` without stamps).
+    transport_us
+        ``log_time - publish_time`` (``None`` if publish times equal log times).
+
+    """
+
+    topic: str
+    count: int
+    rate_hz: float
+    period_us: float
+    log_jitter_us: Stats | None
+    stamp_period_us: float | None
+    stamp_jitter_us: Stats | None
+    transport_us: Stats | None
+
+
+@dataclass(frozen=True)
+class ControlTiming:
+    """
+    The control loop seen from the bag: latency, late and missed cycles (times in µs).
+
+    Attributes
+    ----------
+    period_us
+        Nominal control period of the ``/joint_states`` stamps.
+    states, commands
+        Unique ``/joint_states`` and ``/motor_commands`` stamps.
+    answered
+        States with a command of the same stamp.
+    latency_us
+        Command log time minus state log time, over answered states.
+    late_threshold_us
+        A command later than this after its state is late (default: one period).
+    late
+        Answered states whose latency exceeds the threshold.
+    missed
+        States without a command, up to the last command's stamp (the recording may end
+        between a state and its answer).
+    gaps
+        ``/joint_states`` stamp intervals above 1.5 periods.
+    gap_cycles
+        Control cycles missing in those gaps.
+    unmatched_commands
+        Commands whose stamp is no recorded state's.
+
+    """
+
+    period_us: float
+    states: int
+    commands: int
+    answered: int
+    latency_us: Stats | None
+    late_threshold_us: float
+    late: int
+    missed: int
+    gaps: int
+    gap_cycles: int
+    unmatched_commands: int
+
+
+@dataclass(frozen=True)
+class TimingReport:
+    """Per-topic timing and the control-loop timing of a run."""
+
+    topics: tuple[TopicTiming, ...]
+    control: ControlTiming | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return plain data for JSON (NaN becomes ``None``)."""
+        def clean(value: Any) -> Any:
+            if isinstance(value, float) and not math.isfinite(value):
+                return None
+            if isinstance(value, (list, tuple)):
+                return [clean(v) for v in value]
+            if isinstance(value, dict):
+                return {k: clean(v) for k, v in value.items()}
+            return value
+
+        return clean(asdict(self))
+
+
+def nominal_period(dt: np.ndarray) -> float:
+    """
+    Return the nominal period of intervals: their mean, leaving out gaps and bursts.
+
+    The intervals within half a median of the median are averaged: the median alone would
+    lock onto one side of an alternating pattern (e.g. 980/1020 µs), the plain mean would be
+    pulled up by missed cycles.
+
+    Parameters
+    ----------
+    dt
+        Intervals between consecutive messages.
+
+    Returns
+    -------
+    float
+        The nominal period (NaN for no intervals).
+
+    """
+    if not len(dt):
+        return math.nan
+    median = float(np.median(dt))
+    regular = dt[np.abs(dt - median) <= 0.5 * abs(median)]
+    return float(regular.mean()) if len(regular) else median
+
+
+def _jitter(times_ns: np.ndarray) -> tuple[float | None, Stats | None]:
+    """Return the nominal interval [µs] and the jitter statistics of times."""
+    if len(times_ns) < 3:
+        return None, None
+    dt = np.diff(np.sort(times_ns)).astype(float)
+    nominal = nominal_period(dt)
+    return nominal * 1e-3, Stats.of(np.abs(dt - nominal), 1e-3)
+
+
+def topic_timing(run: RunData, topic: str) -> TopicTiming | None:
+    """
+    Return the rate and jitter of one topic, or ``None`` if it is not in the run.
+
+    Parameters
+    ----------
+    run
+        The run.
+    topic
+        Topic name.
+
+    Returns
+    -------
+    TopicTiming or None
+        The figures.
+
+    """
+    series = run.get(topic)
+    if series is None:
+        return None
+    log = series.log_ns
+    span = float(log.max() - log.min()) * 1e-9
+    rate = (len(log) - 1) / span if span > 0 else math.nan
+    period, log_jitter = _jitter(log)
+    stamp_period, stamp_jitter = (None, None)
+    if series.stamp_ns is not None:
+        stamp_period, stamp_jitter = _jitter(series.stamp_ns)
+    transport = log - series.publish_ns
+    return TopicTiming(
+        topic=topic, count=len(log), rate_hz=rate,
+        period_us=math.nan if period is None else period, log_jitter_us=log_jitter,
+        stamp_period_us=stamp_period, stamp_jitter_us=stamp_jitter,
+        transport_us=Stats.of(transport, 1e-3) if np.any(transport) else None)
+
+
+def control_timing(run: RunData, late_threshold_s: float | None = None) -> ControlTiming | None:
+    """
+    Return the control-loop timing, or ``None`` without stamped states and commands.
+
+    Parameters
+    ----------
+    run
+        The run.
+    late_threshold_s
+        Latency above which a command is late [s]; one control period by default.
+
+    Returns
+    -------
+    ControlTiming or None
+        The figures.
+
+    """
+    states, commands = run.get(run.names.states), run.get(run.names.commands)
+    if (states is None or commands is None or states.stamp_ns is None
+            or commands.stamp_ns is None):
+        return None
+    s_stamp, s_index = np.unique(states.stamp_ns, return_index=True)
+    c_stamp, c_index = np.unique(commands.stamp_ns, return_index=True)
+    dt = np.diff(s_stamp).astype(float)
+    period_ns = nominal_period(dt)
+    common, ks, kc = np.intersect1d(s_stamp, c_stamp, assume_unique=True, return_indices=True)
+    latency = commands.log_ns[c_index[kc]] - states.log_ns[s_index[ks]]
+    threshold_ns = period_ns if late_threshold_s is None else late_threshold_s * 1e9
+    unanswered = ~np.isin(s_stamp, c_stamp, assume_unique=True)
+    if len(c_stamp):
+        unanswered &= s_stamp <= c_stamp[-1]
+    gaps = dt > GAP_FACTOR * period_ns
+    gap_cycles = int(np.sum(np.rint(dt[gaps] / period_ns) - 1))
+    return ControlTiming(
+        period_us=period_ns * 1e-3, states=len(s_stamp), commands=len(c_stamp),
+        answered=len(common), latency_us=Stats.of(latency, 1e-3),
+        late_threshold_us=threshold_ns * 1e-3, late=int(np.sum(latency > threshold_ns)),
+        missed=int(np.sum(unanswered)), gaps=int(np.sum(gaps)), gap_cycles=gap_cycles,
+        unmatched_commands=len(c_stamp) - len(common))
+
+
+def timing_report(run: RunData, late_threshold_s: float | None = None) -> TimingReport:
+    """
+    Return the timing of every topic of the run and of the control loop.
+
+    Parameters
+    ----------
+    run
+        The run.
+    late_threshold_s
+        As for :func:`control_timing`.
+
+    Returns
+    -------
+    TimingReport
+        The figures.
+
+    """
+    topics = [topic_timing(run, t) for t in run.series]
+    return TimingReport(topics=tuple(t for t in topics if t is not None),
+                        control=control_timing(run, late_threshold_s))

@@ -1,0 +1,160 @@
+"""Shared node plumbing: parameter declaration from the spec table, QoS, stamps, ``main``."""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Callable, Sequence
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from resonant_ctrl.params import ParamSpec, spec_table
+
+#: The 1 kHz streams: reliable, deep enough that a subscriber lagging a few hundred
+#: milliseconds behind loses nothing, and transient-local so that a subscriber whose match
+#: completes after the first message (discovery races at start-up) still receives it: in
+#: lockstep a single lost message would stall the graph.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Latched values (the trajectory's fundamental): late joiners get the last one.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: /diagnostics, as diagnostic_updater publishes it.
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+JOINT_NAMES = ['joint1', 'joint2', 'joint3']
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the ROS parameter descriptor of ``spec`` (description, range, read-only)."""
+    desc = ParameterDescriptor(
+        description=f'{spec.description}; {spec.allowed()}', read_only=spec.read_only)
+    if spec.kind is float and spec.low is not None and spec.high is not None:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+    elif spec.kind is int and spec.low is not None and spec.high is not None:
+        desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                           step=1)]
+    return desc
+
+
+def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+    """
+    Declare every spec on ``node`` and return the validated values, keyed by name.
+
+    Raises
+    ------
+    ValueError
+        If a value given at start-up (params file, ``-p``) is out of its spec.
+
+    """
+    values = {}
+    for spec in specs:
+        parameter = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        values[spec.name] = spec.validate(parameter.value)
+    return values
+
+
+class ParameterGuard:
+    """
+    Validate run-time parameter changes against the specs, then against a node-level check.
+
+    ``check(updated_values) -> None`` may raise ``ValueError``; the change is then rejected with
+    that reason and the old values stay. On success ``values`` holds the new set.
+    """
+
+    def __init__(self, node: Node, specs: Sequence[ParamSpec], values: dict[str, Any],
+                 check: Callable[[dict[str, Any]], None] | None = None) -> None:
+        """Register the on-set-parameters callback on ``node``."""
+        self.specs = spec_table(specs)
+        self.values = values
+        self.check = check
+        self.node = node
+        self.rejected = 0
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, parameters: list) -> SetParametersResult:
+        updated = dict(self.values)
+        try:
+            for parameter in parameters:
+                spec = self.specs.get(parameter.name)
+                if spec is None:
+                    continue  # use_sim_time and other built-ins
+                updated[parameter.name] = spec.validate(parameter.value)
+            if self.check is not None:
+                self.check(updated)
+        except ValueError as error:
+            self.rejected += 1
+            self.node.get_logger().warning(f'rejected parameter change: {error}')
+            return SetParametersResult(successful=False, reason=str(error))
+        self.values.clear()
+        self.values.update(updated)
+        return SetParametersResult(successful=True)
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def set_stamp(stamp: Any, nanoseconds: int) -> None:
+    """Write integer nanoseconds into a ``builtin_interfaces/Time`` in place."""
+    stamp.sec, stamp.nanosec = divmod(nanoseconds, 1_000_000_000)
+
+
+def all_finite(values: Sequence[float]) -> bool:
+    """Return whether every value is finite (cheap for three floats)."""
+    for value in values:
+        if not math.isfinite(value):
+            return False
+    return True
+
+
+def make_executor() -> Any:
+    """Return the executor the nodes spin on (EventsExecutor: lowest latency at 1 kHz)."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except ImportError:  # older distributions
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """
+    Create the node, spin it until shutdown, and clean up; return the exit code.
+
+    SIGINT and SIGTERM shut the context down (rclpy's signal handlers); a node that finishes
+    by itself sets ``node.exit_code`` and calls ``rclpy.shutdown()``. A ``ValueError`` while
+    building the node (bad parameters) is reported in one line with exit code 2.
+    """
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        # spin_once in a loop rather than spin(): the EventsExecutor's spin() in the Kilted
+        # wheels busy-waits at 100 % CPU and ignores SIGTERM (measured: see docs/performance.md).
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        print(f'[ERROR] {error}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            code = code or getattr(node, 'exit_code', 0)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,283 @@
+"""
+Every node parameter in one table: name, default, unit, range and description.
+
+The nodes declare their parameters from these specs (with ``ParameterDescriptor`` ranges), the
+on-set-parameters callbacks validate with :meth:`ParamSpec.validate`, ``config/*.yaml`` holds
+the same defaults, and docs/parameters.md is generated from :func:`parameters_markdown`.
+This module has no rclpy dependency.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Sequence
+
+from resonant_ctrl.controller.discrete import ANTI_WINDUP_MODES
+from resonant_ctrl.controller.discretize import METHODS
+from resonant_ctrl.controller.plant import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
+
+JOINTS = ('joint1', 'joint2', 'joint3')
+MODES = ('lockstep', 'realtime')
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One parameter: its default fixes the type (float, int, str, bool or list of float).
+
+    Attributes
+    ----------
+    name
+        Parameter name, dotted for groups (``joint1.lambda``).
+    default
+        Default value.
+    description
+        One line for users.
+    unit
+        Unit, or '' for none.
+    low, high
+        Inclusive numeric bounds (each element for a list), or None.
+    choices
+        Allowed strings, for string parameters.
+    length
+        Required length for a list parameter, or None.
+    read_only
+        Whether it may change only at start-up.
+    exclusive_low
+        Whether ``low`` itself is excluded (strictly greater than ``low``).
+
+    """
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ''
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    length: int | None = None
+    read_only: bool = False
+    exclusive_low: bool = False
+
+    @property
+    def kind(self) -> type:
+        """Return the Python type of the parameter (``list`` for float arrays)."""
+        return type(self.default)
+
+    def allowed(self) -> str:
+        """Return a short human description of the allowed values."""
+        if self.choices:
+            return 'one of ' + ', '.join(self.choices)
+        kind = {float: 'a finite number', int: 'an integer', bool: 'true or false',
+                str: 'a string', list: f'a list of {self.length or "any number of"} numbers',
+                }[self.kind]
+        bounds = []
+        if self.low is not None:
+            bounds.append(f'{">" if self.exclusive_low else ">="} {self.low:g}')
+        if self.high is not None:
+            bounds.append(f'<= {self.high:g}')
+        return kind + (' ' + ' and '.join(bounds) if bounds else '') + (
+            f' [{self.unit}]' if self.unit else '')
+
+    def validate(self, value: Any) -> Any:
+        """
+        Return ``value`` converted to the parameter's type, or raise ``ValueError``.
+
+        The message names the parameter, the value and what is allowed.
+        """
+        def fail() -> None:
+            raise ValueError(f'{self.name} = {value!r} is invalid: must be {self.allowed()}')
+
+        kind = self.kind
+        if kind is bool:
+            if not isinstance(value, bool):
+                fail()
+            return value
+        if kind is str:
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                fail()
+            return value
+        if kind is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                fail()
+            self._check_bounds(value, fail)
+            return value
+        if kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                fail()
+            number = float(value)
+            if not math.isfinite(number):
+                fail()
+            self._check_bounds(number, fail)
+            return number
+        if not isinstance(value, (list, tuple)) or (self.length and len(value) != self.length):
+            fail()
+        numbers = []
+        for item in value:
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                fail()
+            number = float(item)
+            if not math.isfinite(number):
+                fail()
+            self._check_bounds(number, fail)
+            numbers.append(number)
+        return numbers
+
+    def _check_bounds(self, number: float, fail: Any) -> None:
+        if self.low is not None and (number < self.low or (self.exclusive_low
+                                                           and number == self.low)):
+            fail()
+        if self.high is not None and number > self.high:
+            fail()
+
+
+def _joint_plant_specs() -> list[ParamSpec]:
+    specs = []
+    for joint, ratio in zip(JOINTS, PAPER_GEAR_RATIOS):
+        specs += [
+            ParamSpec(f'{joint}.K', PAPER_K, f'{joint} motor gain K of K/(s(Ts+1))', 'rad/(V s)',
+                      low=1e-6, high=1e6),
+            ParamSpec(f'{joint}.T', PAPER_T, f'{joint} motor time constant T', 's',
+                      low=0.0, high=10.0, exclusive_low=True),
+            ParamSpec(f'{joint}.gear_ratio', ratio, f'{joint} gear ratio N = motor/joint angle',
+                      low=0.0, high=1e5, exclusive_low=True),
+        ]
+    return specs
+
+
+MODE = ParamSpec('mode', 'lockstep',
+                 'lockstep: the simulator owns time and waits for each command; realtime: '
+                 'wall-clock 1 kHz, latest command held', choices=MODES, read_only=True)
+FRAME = ParamSpec('frame_id', 'base_link', 'frame of the tip points', read_only=True)
+
+ELLIPSE = [
+    ParamSpec('ellipse.semi_major', 0.2, 'semi-major axis a', 'm', low=0.0, high=5.0,
+              exclusive_low=True),
+    ParamSpec('ellipse.semi_minor', 0.1, 'semi-minor axis b (<= a)', 'm', low=0.0, high=5.0,
+              exclusive_low=True),
+    ParamSpec('ellipse.center', [0.0, 0.5, 0.2], 'centre (x, y, z) in the base frame; the '
+              'plane height is z', 'm', low=-10.0, high=10.0, length=3),
+    ParamSpec('ellipse.yaw', 0.0, 'orientation of the major axis about z', 'rad',
+              low=-math.pi, high=math.pi),
+    ParamSpec('ellipse.speed', 0.2, 'constant tip speed along the curve', 'm/s', low=0.0,
+              high=10.0, exclusive_low=True),
+    ParamSpec('ellipse.start_phase', 0.0, 'parametric angle of the tip at t = 0', 'rad',
+              low=-2 * math.pi, high=2 * math.pi),
+]
+
+ARM = [
+    ParamSpec('arm.base_height', 0.3, 'shoulder height d1 above the base frame', 'm',
+              low=-5.0, high=5.0),
+    ParamSpec('arm.upper_arm', 0.4, 'shoulder-to-elbow length l2', 'm', low=0.0, high=5.0,
+              exclusive_low=True),
+    ParamSpec('arm.forearm', 0.4, 'elbow-to-tip length l3', 'm', low=0.0, high=5.0,
+              exclusive_low=True),
+    ParamSpec('arm.lower_limits', [-2.9, -1.6, -2.6], 'lower joint limits q1..q3', 'rad',
+              low=-10.0, high=10.0, length=3),
+    ParamSpec('arm.upper_limits', [2.9, 1.6, 2.6], 'upper joint limits q1..q3', 'rad',
+              low=-10.0, high=10.0, length=3),
+    ParamSpec('arm.elbow', 'up', 'IK branch', choices=('up', 'down')),
+]
+
+TRAJECTORY = [MODE, FRAME] + ELLIPSE + [
+    ParamSpec('rate', 1000.0, 'publishing rate in realtime mode (lockstep: one reference '
+              'per /clock tick)', 'Hz', low=1.0, high=10000.0, read_only=True),
+]
+
+IK = [FRAME] + ARM
+
+CONTROLLER = [MODE] + _joint_plant_specs() + [
+    ParamSpec(f'{joint}.lambda', 10.0 * PAPER_T, f'{joint} tuning time constant λ '
+              '(closed-loop double pole at -1/λ)', 's', low=0.0, high=10.0, exclusive_low=True)
+    for joint in JOINTS
+] + [
+    ParamSpec(f'{joint}.voltage_limit', 24.0, f'{joint} motor voltage limit', 'V', low=0.0,
+              high=1000.0, exclusive_low=True)
+    for joint in JOINTS
+] + [
+    ParamSpec('omega0', 0.0, 'resonant frequency; 0 = take it from /trajectory/omega0',
+              'rad/s', low=0.0, high=1000.0),
+    ParamSpec('ts', 1e-3, 'controller sample time', 's', low=1e-5, high=0.1, read_only=True),
+    ParamSpec('method', 'tustin_prewarp', 'discretisation method', choices=METHODS),
+    ParamSpec('anti_windup', 'back_calculation', 'anti-windup scheme',
+              choices=ANTI_WINDUP_MODES),
+    ParamSpec('diagnostics_period', 1.0, 'period of the /diagnostics statistics', 's',
+              low=0.01, high=60.0, read_only=True),
+]
+
+MOTOR_SIM = [MODE] + _joint_plant_specs() + ELLIPSE + ARM + [
+    ParamSpec('ts', 1e-3, 'simulation step', 's', low=1e-5, high=0.1, read_only=True),
+    ParamSpec('voltage_limit', 24.0, 'amplifier voltage limit (all joints)', 'V', low=0.0,
+              high=1000.0, exclusive_low=True),
+    ParamSpec('initial_positions', [0.0, 0.0, 0.0],
+              'initial joint angles q1..q3; used only if use_initial_positions', 'rad',
+              low=-10.0, high=10.0, length=3),
+    ParamSpec('use_initial_positions', False, 'start from initial_positions instead of the '
+              'joint angles of the reference start'),
+    ParamSpec('initial_offset', [0.0, 0.0, 0.0], 'offset added to the initial joint angles',
+              'rad', low=-10.0, high=10.0, length=3),
+    ParamSpec('encoder_counts_per_rev', 0, 'encoder resolution of the measured motor angle; '
+              '0 = not quantised', low=0, high=10 ** 9),
+    ParamSpec('noise_std', 0.0, 'measurement noise on the motor angle (seeded)', 'rad',
+              low=0.0, high=10.0),
+    ParamSpec('seed', 0, 'seed of the measurement noise', low=0, high=2 ** 31 - 1),
+    ParamSpec('duration', 0.0, 'stop after this much simulated time; 0 = run until stopped',
+              's', low=0.0, high=1e6),
+    ParamSpec('timeout', 10.0, 'lockstep: give up when a command has not arrived after this '
+              'long (wall clock)', 's', low=0.01, high=3600.0),
+    ParamSpec('wait_for_subscribers', 2, 'lockstep: number of /joint_states subscribers to '
+              'wait for before step 0', low=0, high=100),
+    ParamSpec('progress_period', 1.0, 'print a progress line every this much wall time; 0 = '
+              'never', 's', low=0.0, high=3600.0),
+]
+
+NODE_PARAMETERS: dict[str, list[ParamSpec]] = {
+    'trajectory': TRAJECTORY,
+    'ik': IK,
+    'controller': CONTROLLER,
+    'motor_sim': MOTOR_SIM,
+}
+
+
+def spec_table(specs: Sequence[ParamSpec]) -> dict[str, ParamSpec]:
+    """Return the specs keyed by name."""
+    return {spec.name: spec for spec in specs}
+
+
+def defaults(specs: Sequence[ParamSpec]) -> dict[str, Any]:
+    """Return the default value of every spec, keyed by name."""
+    return {spec.name: spec.default for spec in specs}
+
+
+def parameters_markdown() -> str:
+    """Return the Markdown tables of every node's parameters (docs/parameters.md)."""
+    lines = ['# Parameters', '',
+             'Generated by `resonant-ctrl params --markdown` from `resonant_ctrl/params.py`; '
+             'the defaults are those of `config/tracking.yaml`.', '']
+    for node, specs in NODE_PARAMETERS.items():
+        lines += [f'## `{node}`', '', '| name | default | allowed | description |',
+                  '|---|---|---|---|']
+        for spec in specs:
+            flag = ' (read-only at run time)' if spec.read_only else ''
+            lines.append(f'| `{spec.name}` | `{spec.default!r}` | {spec.allowed()} | '
+                         f'{spec.description}{flag} |')
+        lines.append('')
+    return '\n'.join(lines)
+
+
+def ellipse_from(values: dict[str, Any]) -> Any:
+    """Return the :class:`~resonant_ctrl.trajectory.Ellipse` the ``ellipse.*`` values describe."""
+    from resonant_ctrl.trajectory.ellipse import Ellipse
+    return Ellipse(a=values['ellipse.semi_major'], b=values['ellipse.semi_minor'],
+                   center=tuple(values['ellipse.center']), yaw=values['ellipse.yaw'],
+                   speed=values['ellipse.speed'], start_phase=values['ellipse.start_phase'])
+
+
+def arm_from(values: dict[str, Any]) -> Any:
+    """Return the :class:`~resonant_ctrl.kinematics.ArmGeometry` of the ``arm.*`` values."""
+    from resonant_ctrl.kinematics.arm import ArmGeometry
+    return ArmGeometry(base_height=values['arm.base_height'], upper_arm=values['arm.upper_arm'],
+                       forearm=values['arm.forearm'],
+                       lower_limits=tuple(values['arm.lower_limits']),
+                       upper_limits=tuple(values['arm.upper_limits']))

@@ -1,0 +1,459 @@
+"""
+DC motor behind a gear, ``G(s) = K / (s (T s + 1))`` from voltage to motor angle, exactly sampled.
+
+States are the motor angle ``theta`` [rad] and speed ``omega`` [rad/s]::
+
+    theta' = omega,    omega' = (K u - omega) / T.
+
+With the input held over a sample (zero-order hold) and ``alpha = exp(-ts / T)`` the exact
+discrete model is::
+
+    omega[k+1] = alpha omega[k] + K (1 - alpha) u[k]
+    theta[k+1] = theta[k] + T (1 - alpha) omega[k] + K (ts - T (1 - alpha)) u[k]
+
+The joint angle is ``theta / N``. ``1 - alpha`` and ``ts - T (1 - alpha)`` are computed with
+``expm1`` so they keep full relative precision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Sequence
+
+import numpy as np
+
+PAPER_GAIN = 22.515
+"""Motor gain ``K`` of the paper's Maxon motors [rad / (V s)]."""
+PAPER_TIME_CONSTANT = 0.0056409
+"""Motor time constant ``T`` of the paper [s]."""
+PAPER_GEAR_RATIOS: tuple[float, float, float] = (185.0, 632.0, 140.0)
+"""Gear ratios ``N`` of joints 1, 2, 3 in the paper."""
+
+# x**19 / 21! < 2e-20: enough terms of the series below for x < 1.
+_SERIES_TERMS = 18
+
+
+def _real(name: str, value: float) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a real number, got {value!r}') from None
+    if math.isnan(number):
+        raise ValueError(f'{name} must be a real number, got {value!r}')
+    return number
+
+
+def _positive_finite(name: str, value: float, unit: str) -> float:
+    number = _real(name, value)
+    if not 0.0 < number < math.inf:
+        raise ValueError(f'{name} must be finite and > 0 {unit}, got {value!r}')
+    return number
+
+
+def zoh_coefficients(gain: float, time_constant: float,
+                     ts: float) -> tuple[float, float, float, float]:
+    """
+    Compute the exact zero-order-hold model of ``K / (s (T s + 1))``.
+
+    Parameters
+    ----------
+    gain
+        ``K`` [rad / (V s)].
+    time_constant
+        ``T`` [s], ``> 0``.
+    ts
+        Sample time [s], ``> 0``.
+
+    Returns
+    -------
+    tuple[float, float, float, float]
+        ``(a12, a22, b1, b2)`` of ``Ad = [[1, a12], [0, a22]]`` and ``Bd = [b1, b2]`` acting on
+        ``(theta, omega)``.
+
+    """
+    ratio = ts / time_constant
+    one_minus_alpha = -math.expm1(-ratio)
+    # ratio - (1 - exp(-ratio)) cancels for short samples (ts/T = 0.18 in the paper loses a
+    # digit): sum x**2 * sum_k (-x)**k / (k + 2)! instead, which is exact to rounding for x < 1.
+    if ratio < 1.0:
+        series = 0.0
+        for order in range(_SERIES_TERMS, -1, -1):
+            series = 1.0 / math.factorial(order + 2) - ratio * series
+        excess = ratio * ratio * series
+    else:
+        excess = ratio + math.expm1(-ratio)
+    return (time_constant * one_minus_alpha, 1.0 - one_minus_alpha,
+            gain * time_constant * excess, gain * one_minus_alpha)
+
+
+class _MotorState:
+    """Mutable state of one motor, kept apart so the parameters can stay frozen."""
+
+    __slots__ = ('theta', 'omega', 'voltage', 'noise', 'steps', 'rng')
+
+    def __init__(self) -> None:
+        self.theta = 0.0
+        self.omega = 0.0
+        self.voltage = 0.0
+        self.noise = 0.0
+        self.steps = 0
+        self.rng: np.random.Generator | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class MotorModel:
+    """
+    One joint drive: DC motor ``K / (s (T s + 1))`` behind a gear of ratio ``N``, sampled by ZOH.
+
+    The parameters are frozen and validated at construction (``MotorModel(**params)`` is the
+    validator); the state changes through :meth:`reset` and :meth:`step` only.
+
+    Parameters
+    ----------
+    gain
+        Motor gain ``K`` [rad / (V s)], finite and non-zero.
+    time_constant
+        Motor time constant ``T`` [s], finite, ``> 0``.
+    gear_ratio
+        ``N = motor angle / joint angle``, finite, ``> 0``.
+    ts
+        Sample time [s], finite, ``> 0``.
+    voltage_limit
+        Inputs are clipped to ``[-voltage_limit, voltage_limit]`` [V]; ``> 0``, ``inf`` for none.
+    encoder_counts_per_rev
+        Counts per motor revolution (after quadrature decoding) of the encoder that measures the
+        motor angle, a positive integer, or ``None`` for an unquantised measurement.
+    noise_std
+        Standard deviation of white Gaussian noise on the measured motor angle [rad], finite,
+        ``>= 0``. It is drawn once per sample (before quantisation), so reading the measurement
+        twice gives the same value.
+    seed
+        Seed of the noise generator, a non-negative integer; :meth:`reset` restarts the sequence.
+
+    Raises
+    ------
+    ValueError
+        If a parameter is out of its range; the message names it and the allowed range.
+
+    """
+
+    gain: float = PAPER_GAIN
+    time_constant: float = PAPER_TIME_CONSTANT
+    gear_ratio: float = 1.0
+    ts: float = 1e-3
+    voltage_limit: float = math.inf
+    encoder_counts_per_rev: int | None = None
+    noise_std: float = 0.0
+    seed: int = 0
+    _state: _MotorState = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        """Validate the parameters, precompute the discrete model and reset the state."""
+        gain = _real('gain', self.gain)
+        if gain == 0.0 or not math.isfinite(gain):
+            raise ValueError(f'gain must be finite and non-zero (rad/(V s)), got {self.gain!r}')
+        time_constant = _positive_finite('time_constant', self.time_constant, 's')
+        gear_ratio = _positive_finite('gear_ratio', self.gear_ratio, '')
+        ts = _positive_finite('ts', self.ts, 's')
+        voltage_limit = _real('voltage_limit', self.voltage_limit)
+        if not voltage_limit > 0.0:
+            raise ValueError(
+                f'voltage_limit must be > 0 V (inf for none), got {self.voltage_limit!r}')
+        counts = self.encoder_counts_per_rev
+        if counts is not None and (isinstance(counts, bool) or not isinstance(counts, int)
+                                   or counts <= 0):
+            raise ValueError(
+                f'encoder_counts_per_rev must be a positive integer or None, got {counts!r}')
+        noise_std = _real('noise_std', self.noise_std)
+        if not 0.0 <= noise_std < math.inf:
+            raise ValueError(f'noise_std must be finite and >= 0 rad, got {self.noise_std!r}')
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f'seed must be a non-negative integer, got {seed!r}')
+        a12, a22, b1, b2 = zoh_coefficients(gain, time_constant, ts)
+        values = {
+            'gain': gain, 'time_constant': time_constant, 'gear_ratio': gear_ratio, 'ts': ts,
+            'voltage_limit': voltage_limit, 'noise_std': noise_std,
+            '_a12': a12, '_a22': a22, '_b1': b1, '_b2': b2,
+            '_count_angle': None if counts is None else 2.0 * math.pi / counts,
+            '_state': _MotorState(),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+        self.reset()
+
+    @property
+    def discrete_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """Discrete model ``(Ad, Bd)`` on ``(theta, omega)``, shapes ``(2, 2)`` and ``(2, 1)``."""
+        return (np.array(((1.0, self._a12), (0.0, self._a22))),
+                np.array(((self._b1,), (self._b2,))))
+
+    @property
+    def count_angle(self) -> float | None:
+        """Motor angle of one encoder count, ``2 pi / counts`` [rad], or ``None``."""
+        return self._count_angle
+
+    def reset(self, theta0: float = 0.0, omega0: float = 0.0) -> None:
+        """
+        Set the motor state, zero the time and restart the noise sequence from ``seed``.
+
+        Parameters
+        ----------
+        theta0
+            Motor angle [rad].
+        omega0
+            Motor speed [rad/s].
+
+        Raises
+        ------
+        ValueError
+            If a value is not finite.
+
+        """
+        for name, value in (('theta0', theta0), ('omega0', omega0)):
+            if not math.isfinite(_real(name, value)):
+                raise ValueError(f'{name} must be finite, got {value!r}')
+        state = self._state
+        state.theta = float(theta0)
+        state.omega = float(omega0)
+        state.voltage = 0.0
+        state.steps = 0
+        state.rng = np.random.default_rng(self.seed) if self.noise_std > 0.0 else None
+        state.noise = self._draw_noise()
+
+    def reset_joint(self, position: float = 0.0, velocity: float = 0.0) -> None:
+        """
+        Set the state from the joint side of the gear (``theta = N q``, ``omega = N q'``).
+
+        Parameters
+        ----------
+        position
+            Joint angle [rad].
+        velocity
+            Joint velocity [rad/s].
+
+        """
+        self.reset(self.gear_ratio * float(position), self.gear_ratio * float(velocity))
+
+    def step(self, voltage: float) -> None:
+        """
+        Advance one sample with ``voltage`` held constant over it.
+
+        Parameters
+        ----------
+        voltage
+            Motor voltage [V]; clipped to ``+-voltage_limit``.
+
+        Raises
+        ------
+        ValueError
+            If ``voltage`` is NaN, or infinite with no finite ``voltage_limit``.
+
+        """
+        u = float(voltage)
+        limit = self.voltage_limit
+        if u > limit:
+            u = limit
+        elif u < -limit:
+            u = -limit
+        elif u - u != 0.0:
+            # NaN, or an infinity that an infinite limit let through: either poisons the state.
+            raise ValueError(f'voltage must be finite (or clipped by voltage_limit), got {u!r}')
+        state = self._state
+        omega = state.omega
+        state.theta += self._a12 * omega + self._b1 * u
+        state.omega = self._a22 * omega + self._b2 * u
+        state.voltage = u
+        state.steps += 1
+        if state.rng is not None:
+            state.noise = self.noise_std * state.rng.standard_normal()
+
+    @property
+    def time(self) -> float:
+        """Time since the last reset, ``steps * ts`` [s]."""
+        return self._state.steps * self.ts
+
+    @property
+    def steps(self) -> int:
+        """Count the samples since the last reset."""
+        return self._state.steps
+
+    @property
+    def voltage(self) -> float:
+        """Voltage applied over the last sample, after clipping [V]."""
+        return self._state.voltage
+
+    @property
+    def motor_angle(self) -> float:
+        """Motor angle ``theta``, the true value [rad]."""
+        return self._state.theta
+
+    @property
+    def motor_speed(self) -> float:
+        """Motor speed ``omega``, the true value [rad/s]."""
+        return self._state.omega
+
+    @property
+    def measured_motor_angle(self) -> float:
+        """Motor angle as the encoder reports it: plus noise, rounded to whole counts [rad]."""
+        state = self._state
+        angle = state.theta + state.noise
+        count_angle = self._count_angle
+        if count_angle is not None:
+            angle = round(angle / count_angle) * count_angle
+        return angle
+
+    @property
+    def joint_position(self) -> float:
+        """Joint angle ``theta / N``, the true value [rad]."""
+        return self._state.theta / self.gear_ratio
+
+    @property
+    def joint_velocity(self) -> float:
+        """Joint velocity ``omega / N``, the true value [rad/s]."""
+        return self._state.omega / self.gear_ratio
+
+    @property
+    def measured_joint_position(self) -> float:
+        """Measured motor angle divided by ``N`` [rad]."""
+        return self.measured_motor_angle / self.gear_ratio
+
+    def _draw_noise(self) -> float:
+        rng = self._state.rng
+        return 0.0 if rng is None else self.noise_std * rng.standard_normal()
+
+
+class MotorBank:
+    """
+    The three joint drives of the arm, stepped together.
+
+    Parameters
+    ----------
+    motors
+        One :class:`MotorModel` per joint, all with the same ``ts``.
+
+    Raises
+    ------
+    ValueError
+        If the motors disagree on ``ts`` or there are none.
+
+    """
+
+    __slots__ = ('motors', '_steppers')
+
+    def __init__(self, motors: Sequence[MotorModel]) -> None:
+        """Keep the motors."""
+        self.motors: tuple[MotorModel, ...] = tuple(motors)
+        if not self.motors:
+            raise ValueError('motors must hold at least one MotorModel')
+        sample_times = {motor.ts for motor in self.motors}
+        if len(sample_times) != 1:
+            raise ValueError(f'motors must share one ts, got {sorted(sample_times)}')
+        self._steppers = tuple(motor.step for motor in self.motors)
+
+    @classmethod
+    def paper(cls, ts: float = 1e-3, voltage_limit: float = math.inf,
+              encoder_counts_per_rev: int | None = None, noise_std: float = 0.0,
+              seed: int = 0) -> MotorBank:
+        """
+        Build the paper's drives: ``K = 22.515``, ``T = 0.0056409 s``, ``N = (185, 632, 140)``.
+
+        Parameters
+        ----------
+        ts
+            Sample time [s].
+        voltage_limit
+            Voltage clip of every motor [V].
+        encoder_counts_per_rev
+            Encoder resolution of every motor, or ``None``.
+        noise_std
+            Measurement noise on every motor angle [rad].
+        seed
+            Joint ``i`` (0-based) gets noise seed ``seed + i``.
+
+        Returns
+        -------
+        MotorBank
+            Three motors at rest at zero.
+
+        """
+        return cls([
+            MotorModel(gain=PAPER_GAIN, time_constant=PAPER_TIME_CONSTANT, gear_ratio=ratio,
+                       ts=ts, voltage_limit=voltage_limit,
+                       encoder_counts_per_rev=encoder_counts_per_rev, noise_std=noise_std,
+                       seed=seed + index)
+            for index, ratio in enumerate(PAPER_GEAR_RATIOS)
+        ])
+
+    @property
+    def ts(self) -> float:
+        """Sample time shared by the motors [s]."""
+        return self.motors[0].ts
+
+    def reset_joints(self, positions: Sequence[float] | None = None,
+                     velocities: Sequence[float] | None = None) -> None:
+        """
+        Reset every motor from joint-side values.
+
+        Parameters
+        ----------
+        positions
+            Joint angles [rad], one per motor; zeros when omitted.
+        velocities
+            Joint velocities [rad/s], one per motor; zeros when omitted.
+
+        Raises
+        ------
+        ValueError
+            If a sequence has the wrong length.
+
+        """
+        count = len(self.motors)
+        positions = [0.0] * count if positions is None else list(positions)
+        velocities = [0.0] * count if velocities is None else list(velocities)
+        if len(positions) != count or len(velocities) != count:
+            raise ValueError(f'positions and velocities must have {count} entries each')
+        for motor, position, velocity in zip(self.motors, positions, velocities):
+            motor.reset_joint(position, velocity)
+
+    def step(self, voltages: Sequence[float]) -> None:
+        """
+        Advance every motor one sample.
+
+        Parameters
+        ----------
+        voltages
+            One voltage per motor [V].
+
+        Raises
+        ------
+        ValueError
+            If the number of voltages is wrong or one is NaN.
+
+        """
+        steppers = self._steppers
+        if len(voltages) != len(steppers):
+            raise ValueError(f'voltages must have {len(steppers)} entries, got {len(voltages)}')
+        for stepper, voltage in zip(steppers, voltages):
+            stepper(voltage)
+
+    @property
+    def joint_positions(self) -> tuple[float, ...]:
+        """Joint angles, the true values [rad]."""
+        return tuple(motor.joint_position for motor in self.motors)
+
+    @property
+    def joint_velocities(self) -> tuple[float, ...]:
+        """Joint velocities, the true values [rad/s]."""
+        return tuple(motor.joint_velocity for motor in self.motors)
+
+    @property
+    def measured_joint_positions(self) -> tuple[float, ...]:
+        """Measured joint angles (encoder noise and counts) [rad]."""
+        return tuple(motor.measured_joint_position for motor in self.motors)
+
+    @property
+    def voltages(self) -> tuple[float, ...]:
+        """Voltages applied over the last sample, after clipping [V]."""
+        return tuple(motor.voltage for motor in self.motors)
