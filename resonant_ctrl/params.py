@@ -181,8 +181,12 @@ ARM = [
 ]
 
 TRAJECTORY = [MODE, FRAME] + ELLIPSE + [
-    ParamSpec('rate', 1000.0, 'publishing rate in realtime mode (lockstep: one reference '
-              'per /clock tick)', 'Hz', low=1.0, high=10000.0, read_only=True),
+    ParamSpec('rate', 1000.0, 'publishing rate (lockstep: the step of the reference stamps, '
+              "which must match the simulator's ts)", 'Hz', low=1.0, high=10000.0,
+              read_only=True),
+    ParamSpec('lookahead_steps', 50, 'lockstep: publish the reference this many steps ahead '
+              'of /clock, so that the controller never waits for it (the data are the same)',
+              low=0, high=10000, read_only=True),
 ]
 
 IK = [FRAME] + ARM

@@ -67,7 +67,7 @@ def _configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-plots', action='store_true', help='do not draw the PNGs')
     parser.add_argument('--json', action='store_true',
                         help='print report.json to stdout instead of the text summary')
-    parser.set_defaults(func=run)
+    parser.set_defaults(handler=run)
 
 
 def default_out_dir(bag: Path) -> Path:

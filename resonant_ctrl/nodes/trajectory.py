@@ -4,9 +4,10 @@ The trajectory node: the constant-speed ellipse as the desired tip position.
 Publishes ``/tip/reference`` (geometry_msgs/PointStamped, base frame) and the trajectory's
 fundamental ω0 = 2π/period on the latched ``/trajectory/omega0`` (std_msgs/Float64).
 
-In lockstep mode one reference is published per ``/clock`` tick, stamped with and evaluated
-at that time; in realtime mode a wall-clock timer publishes at ``rate``, evaluated at the time
-since the node started.
+In lockstep mode the references follow ``/clock``: each tick ``t`` releases the references
+stamped up to ``t + lookahead_steps / rate`` (each evaluated at its stamp), so that the
+setpoints are already at the controller when the simulator's state arrives. In realtime mode
+a wall-clock timer publishes at ``rate``, evaluated at the time since the node started.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from typing import Any
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from resonant_ctrl.nodes.common import (
-    declare_parameters, LATCHED_QOS, ParameterGuard, run_node, stamp_to_ns, STREAM_QOS)
+    declare_parameters, LATCHED_QOS, ParameterGuard, run_node, set_stamp, stamp_to_ns,
+    STREAM_QOS)
 from resonant_ctrl.params import ellipse_from, TRAJECTORY
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
@@ -37,6 +39,8 @@ class TrajectoryNode(Node):
         self.publisher = self.create_publisher(PointStamped, 'tip/reference', STREAM_QOS)
         self.omega0_publisher = self.create_publisher(Float64, 'trajectory/omega0', LATCHED_QOS)
         self._publish_omega0()
+        self.step_ns = int(round(1e9 / self.values['rate']))
+        self.next_ns: int | None = None
         if self.values['mode'] == 'lockstep':
             self.create_subscription(Clock, '/clock', self._on_clock, STREAM_QOS)
         else:
@@ -57,20 +61,27 @@ class TrajectoryNode(Node):
     def _publish_omega0(self) -> None:
         self.omega0_publisher.publish(Float64(data=self.ellipse.omega0))
 
-    def _publish(self, stamp: Any, t: float) -> None:
+    def _publish(self, stamp_ns: int, t: float) -> None:
         state = self.ellipse.state(t, self.previous)
         self.previous = state
         point = self.point
-        point.header.stamp = stamp
+        set_stamp(point.header.stamp, stamp_ns)
         point.point.x, point.point.y, point.point.z = state.position
         self.publisher.publish(point)
 
     def _on_clock(self, msg: Clock) -> None:
-        self._publish(msg.clock, stamp_to_ns(msg.clock) * 1e-9)
+        now_ns = stamp_to_ns(msg.clock)
+        if self.next_ns is None or now_ns < self.next_ns - (
+                self.values['lookahead_steps'] + 1) * self.step_ns:
+            self.next_ns = now_ns  # first tick, or the clock went back: restart from here
+        last_ns = now_ns + self.values['lookahead_steps'] * self.step_ns
+        while self.next_ns <= last_ns:
+            self._publish(self.next_ns, self.next_ns * 1e-9)
+            self.next_ns += self.step_ns
 
     def _on_timer(self) -> None:
-        now = self.get_clock().now()
-        self._publish(now.to_msg(), (now.nanoseconds - self.origin_ns) * 1e-9)
+        now = self.get_clock().now().nanoseconds
+        self._publish(now, (now - self.origin_ns) * 1e-9)
 
 
 def main(args: list[str] | None = None) -> int:

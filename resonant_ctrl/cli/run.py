@@ -1,0 +1,85 @@
+"""
+``resonant-ctrl run``: start the whole graph as separate processes, record and analyse.
+
+Example::
+
+    resonant-ctrl run --mode lockstep --loops 5 --bag out/run1
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import sys
+import tempfile
+
+from resonant_ctrl.graph import plan_graph, Supervisor
+from resonant_ctrl.params import MODES
+
+
+def default_config() -> Path:
+    """Return config/tracking.yaml from the source tree, or the installed share directory."""
+    source = Path(__file__).resolve().parents[2] / 'config' / 'tracking.yaml'
+    if source.is_file():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('resonant_ctrl')) / 'config' / 'tracking.yaml'
+    except (ImportError, LookupError):
+        return source
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``run`` subcommand."""
+    parser = subparsers.add_parser(
+        'run', help='run the node graph (separate processes), record and analyse',
+        description='Start trajectory, ik, controller, motor_sim (and mcap_logger with --bag) '
+                    'as separate OS processes, stop after --loops loops, then analyse the bag.')
+    parser.add_argument('--mode', choices=MODES, default='lockstep')
+    parser.add_argument('--loops', type=int, default=5,
+                        help='trajectory loops to run (0 = until Ctrl-C; default 5)')
+    parser.add_argument('--config', type=Path, default=None,
+                        help='ROS 2 params file (default: config/tracking.yaml)')
+    parser.add_argument('--bag', type=Path, default=None,
+                        help='record to this rosbag2 directory (must not exist)')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS_DOMAIN_ID for the graph (default: inherit)')
+    parser.add_argument('--report', type=Path, default=None,
+                        help='analysis output folder (default: <bag>_report)')
+    parser.add_argument('--no-analysis', action='store_true', help='do not analyse the bag')
+    parser.set_defaults(handler=run)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the graph; exit 0, 1 if a node failed, 2 for invalid arguments, 130 on Ctrl-C."""
+    config = args.config or default_config()
+    if args.bag is not None and args.bag.exists():
+        print(f'resonant-ctrl run: error: bag {args.bag} already exists', file=sys.stderr)
+        return 2
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        print(f'resonant-ctrl run: error: --domain-id must be 0..232, got {args.domain_id}',
+              file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix='resonant_ctrl_') as work:
+        try:
+            plan = plan_graph(config, Path(work), args.mode, args.loops, args.bag,
+                              args.domain_id)
+        except ValueError as error:
+            print(f'resonant-ctrl run: error: {error}', file=sys.stderr)
+            return 2
+        print(f'[run] {args.mode}, {args.loops or "unlimited"} loops of {plan.period:.6f} s '
+              f'({plan.duration:.3f} s), config {config}, ROS_DOMAIN_ID='
+              f'{plan.nodes[0].env.get("ROS_DOMAIN_ID", "0")}'
+              + (f', recording to {args.bag}' if args.bag else ''))
+        code = Supervisor(plan).run()
+    if code == 0 and args.bag is not None and not args.no_analysis:
+        code = _analyse(args.bag, args.report)
+    return code
+
+
+def _analyse(bag: Path, report: Path | None) -> int:
+    from resonant_ctrl.cli import analyze
+    out = report or bag.with_name(bag.name + '_report')
+    return analyze.main([os.fspath(bag), '--out', os.fspath(out)])

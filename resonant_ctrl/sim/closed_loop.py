@@ -1,0 +1,102 @@
+"""
+The whole tracking loop in one process, without ROS: the graph's semantics, step by step.
+
+At step k (time ``k ts``) the reference tip ``p_d(t_k)`` gives the joint setpoints by IK, the
+motors' measured joint angles give the actual tip by FK, and the controllers answer with the
+voltages that the motors hold over ``[t_k, t_k+1)``. The node graph computes exactly this in
+lockstep mode, so this module is both a fast design tool and the oracle of the graph tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+import numpy as np
+from resonant_ctrl.controller.bank import BankSettings, ControllerBank
+from resonant_ctrl.kinematics.arm import ArmGeometry
+from resonant_ctrl.sim.motor import MotorBank
+from resonant_ctrl.trajectory.ellipse import Ellipse
+
+
+@dataclass(frozen=True)
+class LoopRun:
+    """Sampled signals of a run, one row per step."""
+
+    time: np.ndarray
+    reference_tip: np.ndarray
+    actual_tip: np.ndarray
+    setpoints: np.ndarray
+    positions: np.ndarray
+    voltages: np.ndarray
+
+    def tip_error(self) -> np.ndarray:
+        """Return the Cartesian tip error norm per step [m]."""
+        return np.linalg.norm(self.actual_tip - self.reference_tip, axis=1)
+
+    def max_error_per_loop(self, period: float) -> list[float]:
+        """Return the maximum tip error [m] of each complete or partial loop."""
+        error = self.tip_error()
+        loop = np.floor(self.time / period + 1e-12).astype(int)
+        return [float(error[loop == k].max()) for k in range(int(loop.max()) + 1)
+                if np.any(loop == k)]
+
+
+def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors: MotorBank,
+             steps: int, start: Sequence[float] | None = None, elbow: str = 'up') -> LoopRun:
+    """
+    Run the loop for ``steps`` steps of ``settings.ts``.
+
+    Parameters
+    ----------
+    ellipse, arm
+        The reference path and the arm.
+    settings
+        The three controllers.
+    motors
+        The three motors (reset here to ``start``).
+    steps
+        Number of steps.
+    start
+        Initial joint angles; by default the IK of the reference at t = 0.
+    elbow
+        IK branch.
+
+    Returns
+    -------
+    LoopRun
+        The signals.
+
+    """
+    bank = ControllerBank(settings)
+    ts = settings.ts
+    ts_ns = int(round(ts * 1e9))
+    q0 = arm.inverse(ellipse.state(0.0).position, elbow=elbow) if start is None else start
+    motors.reset_joints(list(q0))
+    out = {name: np.empty((steps, 3)) for name in ('ref', 'act', 'qd', 'q', 'u')}
+    previous_state = None
+    q_prev = None
+    for k in range(steps):
+        t = (k * ts_ns) * 1e-9
+        state = ellipse.state(t, previous_state)
+        previous_state = state
+        qd = arm.inverse(state.position, elbow=elbow, q_prev=q_prev)
+        q_prev = qd
+        q = motors.measured_joint_positions
+        setpoint = (float(qd[0]), float(qd[1]), float(qd[2]))
+        measured = (q[0], q[1], q[2])
+        u = bank.update(setpoint, measured)
+        out['ref'][k] = state.position
+        out['act'][k] = arm.forward(measured)
+        out['qd'][k] = setpoint
+        out['q'][k] = measured
+        out['u'][k] = u
+        motors.step(u)
+    return LoopRun(np.arange(steps) * ts, out['ref'], out['act'], out['qd'], out['q'],
+                   out['u'])
+
+
+def loops_to_steps(loops: float, period: float, ts: float) -> int:
+    """Return the number of steps in ``loops`` periods."""
+    return int(round(loops * period / ts)) if math.isfinite(period) else 0

@@ -1,0 +1,68 @@
+"""``resonant-ctrl design`` as a user runs it: a real subprocess of the installed command."""
+
+import json
+import math
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def design(*args):
+    return subprocess.run([sys.executable, '-m', 'resonant_ctrl.cli.main', 'design', *args],
+                          capture_output=True, text=True, cwd=ROOT, timeout=60,
+                          env=dict(os.environ, MPLBACKEND='Agg'))
+
+
+def test_json_has_the_documented_fields():
+    result = design('--lambda-factor', '10', '--json')
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    for key in ('zeros', 'poles', 'gain', 'partial_fractions', 'Ms', 'Mp', 'Mn', 'discrete'):
+        assert key in data
+    poles = sorted(complex(*p).imag for p in data['poles'])
+    assert poles[0] == pytest.approx(-math.sqrt(1.677), rel=1e-12)
+    assert poles[-1] == pytest.approx(math.sqrt(1.677), rel=1e-12)
+    assert 1.355 < data['Ms'] < 1.365 and 1.47 <= data['Mp'] <= 1.48
+    pf = data['partial_fractions']
+    assert set(pf) == {'integrator', 'lag', 'resonant'}
+    assert pf['resonant']['den'] == [1.0, 0.0, pytest.approx(1.677)]
+    assert data['discrete']['method'] == 'tustin_prewarp' and data['discrete']['ts'] == 0.001
+    unit = [abs(complex(*p)) for p in data['discrete']['poles']]
+    assert sum(abs(r - 1) < 1e-12 for r in unit) == 3  # integrator and the resonant pair
+
+
+def test_human_report_and_plot(tmp_path):
+    plot = tmp_path / 'bode.png'
+    result = design('--preset', 'paper-printed', '--plot', str(plot))
+    assert result.returncode == 0, result.stderr
+    assert '(s + 183.161)' in result.stdout
+    assert 'Ms = 1.360' in result.stdout
+    assert plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_period_and_method_options():
+    by_period = json.loads(design('--period', '4.844224', '--method', 'zoh', '--json').stdout)
+    assert by_period['omega0'] == pytest.approx(2 * math.pi / 4.844224)
+    assert by_period['discrete']['method'] == 'zoh'
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--lambda', '-0.1'], 'lambda must be > 0'),
+    (['--T', '0'], 'T must be > 0'),
+    (['--K', '0'], 'K must be non-zero'),
+    (['--omega0', '-1'], 'omega0 must be > 0'),
+    (['--ts', '0.02'], 'too large for this design'),
+    (['--lambda-factor', 'nan'], 'must be a finite number > 0'),
+    (['--method', 'euler'], 'invalid choice'),
+    (['--voltage-limit', '-5'], '--voltage-limit must be a finite number > 0'),
+])
+def test_bad_input_exits_2_with_the_reason(args, message):
+    result = design(*args)
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert result.stdout == ''
