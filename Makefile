@@ -23,8 +23,13 @@ $(STAMP): requirements-ros-pypi.txt requirements-dev.txt setup.py package.xml
 	$(PY) -m pip install --quiet -e .
 	touch $(STAMP)
 
+DEMO_BAG ?= out/demo
+
 demo: $(STAMP)
-	$(VENV)/bin/resonant-ctrl design --lambda-factor 10
+	mkdir -p out
+	$(VENV)/bin/resonant-ctrl design --lambda-factor 10 --plot out/design_bode.png
+	rm -rf $(DEMO_BAG) $(DEMO_BAG)_report
+	$(VENV)/bin/resonant-ctrl run --mode lockstep --loops 5 --bag $(DEMO_BAG)
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
@@ -33,7 +38,9 @@ lint: $(STAMP)
 	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py
 
 bench: $(STAMP)
-	@echo 'no benchmarks yet'
+	$(PY) bench/controller_step.py
+	$(PY) bench/discretisation.py
+	$(PY) bench/antiwindup.py
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache
+	rm -rf $(VENV) build install log .pytest_cache out

@@ -184,6 +184,9 @@ TRAJECTORY = [MODE, FRAME] + ELLIPSE + [
     ParamSpec('rate', 1000.0, 'publishing rate (lockstep: the step of the reference stamps, '
               "which must match the simulator's ts)", 'Hz', low=1.0, high=10000.0,
               read_only=True),
+    ParamSpec('duration', 0.0, 'publish no reference stamped at or after this time; 0 = '
+              "no end (resonant-ctrl run sets it with the simulator's)", 's', low=0.0,
+              high=1e6),
     ParamSpec('lookahead_steps', 50, 'lockstep: publish the reference this many steps ahead '
               'of /clock, so that the controller never waits for it (the data are the same)',
               low=0, high=10000, read_only=True),

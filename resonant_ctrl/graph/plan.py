@@ -169,12 +169,15 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
         raise ValueError(f'loops must be >= 0, got {loops}')
     data = copy.deepcopy(load_params_file(config))
     period = trajectory_period(data)
-    duration = loops * period
+    ts = float(node_parameters(data, 'motor_sim').get('ts', 1e-3))
+    # A whole number of steps, so that the simulator and the trajectory agree on the last one.
+    duration = round(loops * period / ts) * ts
     _set(data, '/**', 'mode', mode)
     for node in SIM_TIME_NODES:
         _set(data, node, 'use_sim_time', mode == 'lockstep')
     _set(data, 'motor_sim', 'use_sim_time', False)
     _set(data, 'motor_sim', 'duration', duration)
+    _set(data, 'trajectory', 'duration', duration)
     subscribers = 2 + (1 if bag is not None else 0)
     _set(data, 'motor_sim', 'wait_for_subscribers', subscribers)
     names = list(GRAPH_NODES)

@@ -150,8 +150,12 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:
-        print(f'[ERROR] {error}', file=sys.stderr)
-        code = 2
+        if rclpy.ok():
+            print(f'[ERROR] {error}', file=sys.stderr)
+            code = 2
+    except Exception:  # noqa: B902 - a signal during start-up invalidates the context
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             code = code or getattr(node, 'exit_code', 0)

@@ -61,6 +61,7 @@ class ControllerNode(Node):
         self.pending_setpoints: dict[int, tuple[float, float, float]] = {}
         self.pending_states: dict[int, tuple[float, float, float]] = {}
         self.latest_setpoint: tuple[float, float, float] | None = None
+        self.unanswered: list[tuple[Any, tuple, tuple]] = []
         self.command = JointState()
         self.command.name = list(JOINT_NAMES)
         self.command.effort = [0.0, 0.0, 0.0]
@@ -86,9 +87,14 @@ class ControllerNode(Node):
         if self.bank is not None and settings == self.bank.settings:
             return
         # Raises ValueError with the reason, which rejects the change and keeps the old design.
+        first = self.bank is None
         self.bank = (self.bank.retuned(settings) if self.bank is not None
                      else ControllerBank(settings))
         self._log_design('re-designed')
+        if first:
+            waiting, self.unanswered = self.unanswered, []
+            for cycle in waiting:
+                self._answer(*cycle)
 
     def _log_design(self, what: str) -> None:
         assert self.bank is not None
@@ -175,7 +181,11 @@ class ControllerNode(Node):
                 state: tuple[float, float, float]) -> None:
         bank = self.bank
         if bank is None:
-            return  # no ω0 yet: the simulator waits (lockstep) or holds zero (realtime)
+            # No ω0 yet: in lockstep the simulator waits for this answer, so keep the cycle
+            # until the first design; in realtime the simulator holds zero volts meanwhile.
+            if self.lockstep:
+                self.unanswered.append((stamp, setpoint, state))
+            return
         start = time.perf_counter_ns()
         voltages = bank.update(setpoint, state)
         command = self.command

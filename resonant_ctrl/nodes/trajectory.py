@@ -41,6 +41,7 @@ class TrajectoryNode(Node):
         self._publish_omega0()
         self.step_ns = int(round(1e9 / self.values['rate']))
         self.next_ns: int | None = None
+        self.end_ns = int(round(self.values['duration'] * 1e9))
         if self.values['mode'] == 'lockstep':
             self.create_subscription(Clock, '/clock', self._on_clock, STREAM_QOS)
         else:
@@ -75,6 +76,8 @@ class TrajectoryNode(Node):
                 self.values['lookahead_steps'] + 1) * self.step_ns:
             self.next_ns = now_ns  # first tick, or the clock went back: restart from here
         last_ns = now_ns + self.values['lookahead_steps'] * self.step_ns
+        if self.end_ns:
+            last_ns = min(last_ns, self.end_ns - 1)
         while self.next_ns <= last_ns:
             self._publish(self.next_ns, self.next_ns * 1e-9)
             self.next_ns += self.step_ns
