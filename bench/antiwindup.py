@@ -39,7 +39,7 @@ def main() -> None:
             over, error, share = overshoot(scheme, limit, step)
             print(f'{scheme:<17} {limit:>6g} {step:>6g} {over:>12.2f} {error:>11.2e} '
                   f'{share:>10.1%}')
-    print('(the unsaturated loop overshoots 41 %: the resonant design\'s own step response)')
+    print("(the unsaturated loop overshoots 41 %: the resonant design's own step response)")
 
 
 if __name__ == '__main__':

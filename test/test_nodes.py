@@ -36,7 +36,7 @@ def test_node_exits_cleanly_on_signal(name, sig):
     assert stop(process, sig) == 0
 
 
-SET_PARAMETERS = textwrap.dedent('''
+SET_PARAMETERS = textwrap.dedent("""
     import json, sys
     import rclpy
     from rcl_interfaces.srv import SetParameters
@@ -55,7 +55,7 @@ SET_PARAMETERS = textwrap.dedent('''
         results.append({'ok': result.successful, 'reason': result.reason})
     print(json.dumps(results))
     rclpy.shutdown()
-''')
+""")
 
 
 def test_lambda_retuned_at_run_time_and_invalid_values_rejected(tmp_path):
