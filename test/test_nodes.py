@@ -5,7 +5,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 from graphutil import domain_id, ROOT, ros_env, start_node, stop, wait_for_line
 import pytest
@@ -14,7 +13,7 @@ pytestmark = pytest.mark.graph
 
 NODES = {
     'trajectory': 'period 4.844224 s',
-    'ik': None,
+    'ik': 'reach 0 to 0.8 m',
     'controller': None,
     'motor_sim': 'lockstep simulation',
 }
@@ -28,10 +27,8 @@ def test_node_exits_cleanly_on_signal(name, sig):
     process = start_node(name, *extra, domain=domain_id())
     if name == 'controller':
         wait_for_line(process, 'initial design')
-    elif NODES[name]:
-        wait_for_line(process, NODES[name])
     else:
-        time.sleep(3.0)
+        wait_for_line(process, NODES[name])
     assert process.poll() is None, process.stdout.read()
     assert stop(process, sig) == 0
 

@@ -18,10 +18,11 @@ import warnings
 
 import numpy as np
 
+from resonant_ctrl import paper
 from resonant_ctrl.bag.reader import BagReader, Progress, Series, TopicInfo
 
 #: Table 1 of the paper, maximum tip error per loop [mm]: loop 1, then loops 2, 3, 4, 5 ...
-PAPER_TABLE1_MM = (0.5408, 0.013606)
+PAPER_TABLE1_MM = paper.TABLE1_MM
 
 
 def paper_max_error_mm(loop: int) -> float:

@@ -27,7 +27,8 @@ import math
 import control as ct
 import numpy as np
 
-from resonant_ctrl.controller.plant import MotorPlant, require_finite, require_positive
+from resonant_ctrl.controller.plant import MotorPlant
+from resonant_ctrl.validation import require_finite, require_positive
 
 #: Relative size of the polynomial-division remainder above which the design is rejected.
 _REMAINDER_TOLERANCE = 1e-9

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from resonant_ctrl.controller.discretize import DiscreteResonant
-from resonant_ctrl.controller.plant import require_finite, require_positive
+from resonant_ctrl.validation import require_finite, require_positive
 
 ANTI_WINDUP_MODES = ('back_calculation', 'conditional', 'none')
 

@@ -32,7 +32,7 @@ import control as ct
 import numpy as np
 
 from resonant_ctrl.controller.design import ParallelForm, ResonantDesign
-from resonant_ctrl.controller.plant import require_positive
+from resonant_ctrl.validation import require_positive
 
 METHODS = ('tustin_prewarp', 'impulse', 'zoh', 'matched', 'tustin')
 DEFAULT_METHOD = 'tustin_prewarp'

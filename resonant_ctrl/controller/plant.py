@@ -7,74 +7,14 @@ The gear ratio ``N`` is part of the data: the joint angle is the motor angle div
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 
 import control as ct
+from resonant_ctrl import paper
+from resonant_ctrl.validation import require_finite, require_positive
 
-#: The paper's motor (eq. 4): three identical Maxon DC motors.
-PAPER_K = 22.515
-PAPER_T = 0.0056409
-#: The paper's gear ratios, joints 1..3.
-PAPER_GEAR_RATIOS = (185.0, 632.0, 140.0)
-
-
-def require_finite(name: str, value: float) -> float:
-    """
-    Return ``value`` as a float, or raise if it is not a finite number.
-
-    Parameters
-    ----------
-    name
-        Name of the quantity, used in the error message.
-    value
-        The value to check.
-
-    Returns
-    -------
-    float
-        The value.
-
-    Raises
-    ------
-    ValueError
-        If ``value`` is not a finite real number.
-
-    """
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a finite number, got {value!r}') from None
-    if not math.isfinite(number):
-        raise ValueError(f'{name} must be a finite number, got {value!r}')
-    return number
-
-
-def require_positive(name: str, value: float) -> float:
-    """
-    Return ``value`` as a float, or raise if it is not finite and > 0.
-
-    Parameters
-    ----------
-    name
-        Name of the quantity, used in the error message.
-    value
-        The value to check.
-
-    Returns
-    -------
-    float
-        The value.
-
-    Raises
-    ------
-    ValueError
-        If ``value`` is not a finite number greater than zero.
-
-    """
-    number = require_finite(name, value)
-    if number <= 0.0:
-        raise ValueError(f'{name} must be > 0, got {value!r}')
-    return number
+PAPER_K = paper.K
+PAPER_T = paper.T
+PAPER_GEAR_RATIOS = paper.GEAR_RATIOS
 
 
 @dataclass(frozen=True)

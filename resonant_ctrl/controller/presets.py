@@ -15,12 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from resonant_ctrl.controller.plant import PAPER_K, PAPER_T
-
-#: ω0² as printed in eq. (9).
-PAPER_OMEGA0_SQUARED = 1.677
-#: The printed lag pole of eq. (10), ``(2T + 3λ)/(Tλ) = 3.2/T`` for λ = 10 T.
-PAPER_PRINTED_LAG_POLE = 586.1162704
+from resonant_ctrl import paper
 
 
 @dataclass(frozen=True)
@@ -34,7 +29,8 @@ class DesignPreset:
 
 
 PRESETS: dict[str, DesignPreset] = {
-    'paper': DesignPreset(PAPER_K, PAPER_T, 10.0, math.sqrt(PAPER_OMEGA0_SQUARED)),
-    'paper-printed': DesignPreset(PAPER_K, 3.2 / PAPER_PRINTED_LAG_POLE, 10.0,
-                                  math.sqrt(PAPER_OMEGA0_SQUARED)),
+    'paper': DesignPreset(paper.K, paper.T, paper.LAMBDA_FACTOR,
+                          math.sqrt(paper.OMEGA0_SQUARED)),
+    'paper-printed': DesignPreset(paper.K, 3.2 / paper.PRINTED_LAG_POLE, paper.LAMBDA_FACTOR,
+                                  math.sqrt(paper.OMEGA0_SQUARED)),
 }

@@ -21,6 +21,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from resonant_ctrl.validation import require_finite
 
 Elbow = Literal['up', 'down']
 
@@ -40,16 +41,6 @@ class UnreachableError(ValueError):
 
 class JointLimitError(UnreachableError):
     """A joint configuration is outside the joint limits."""
-
-
-def _finite(name: str, value: float) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a finite real number, got {value!r}') from None
-    if not math.isfinite(number):
-        raise ValueError(f'{name} must be a finite real number, got {value!r}')
-    return number
 
 
 def _triple(name: str, values: Sequence[float]) -> tuple[float, float, float]:
@@ -149,9 +140,9 @@ class ArmGeometry:
 
     def __post_init__(self) -> None:
         """Validate the fields."""
-        base_height = _finite('base_height', self.base_height)
-        upper_arm = _finite('upper_arm', self.upper_arm)
-        forearm = _finite('forearm', self.forearm)
+        base_height = require_finite('base_height', self.base_height)
+        upper_arm = require_finite('upper_arm', self.upper_arm)
+        forearm = require_finite('forearm', self.forearm)
         for name, length in (('upper_arm', upper_arm), ('forearm', forearm)):
             if length <= 0.0:
                 raise ValueError(f'{name} must be > 0 m, got {length!r}')

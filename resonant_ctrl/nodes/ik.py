@@ -42,6 +42,10 @@ class IkNode(Node):
         self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', STREAM_QOS)
         self.create_subscription(PointStamped, 'tip/reference', self._on_reference, STREAM_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_state, STREAM_QOS)
+        arm = self.arm
+        self.get_logger().info(
+            f'arm d1={arm.base_height} l2={arm.upper_arm} l3={arm.forearm} m, elbow '
+            f'{self.values["arm.elbow"]}: reach {arm.reach_min:g} to {arm.reach_max:g} m')
 
     def _check(self, values: dict) -> None:
         self.arm = arm_from(values)  # raises ValueError naming the field

@@ -22,33 +22,15 @@ import math
 from typing import Sequence
 
 import numpy as np
+from resonant_ctrl import paper
+from resonant_ctrl.validation import require_positive, require_real
 
-PAPER_GAIN = 22.515
-"""Motor gain ``K`` of the paper's Maxon motors [rad / (V s)]."""
-PAPER_TIME_CONSTANT = 0.0056409
-"""Motor time constant ``T`` of the paper [s]."""
-PAPER_GEAR_RATIOS: tuple[float, float, float] = (185.0, 632.0, 140.0)
-"""Gear ratios ``N`` of joints 1, 2, 3 in the paper."""
+PAPER_GAIN = paper.K
+PAPER_TIME_CONSTANT = paper.T
+PAPER_GEAR_RATIOS = paper.GEAR_RATIOS
 
 # x**19 / 21! < 2e-20: enough terms of the series below for x < 1.
 _SERIES_TERMS = 18
-
-
-def _real(name: str, value: float) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a real number, got {value!r}') from None
-    if math.isnan(number):
-        raise ValueError(f'{name} must be a real number, got {value!r}')
-    return number
-
-
-def _positive_finite(name: str, value: float, unit: str) -> float:
-    number = _real(name, value)
-    if not 0.0 < number < math.inf:
-        raise ValueError(f'{name} must be finite and > 0 {unit}, got {value!r}')
-    return number
 
 
 def zoh_coefficients(gain: float, time_constant: float,
@@ -150,13 +132,13 @@ class MotorModel:
 
     def __post_init__(self) -> None:
         """Validate the parameters, precompute the discrete model and reset the state."""
-        gain = _real('gain', self.gain)
+        gain = require_real('gain', self.gain)
         if gain == 0.0 or not math.isfinite(gain):
             raise ValueError(f'gain must be finite and non-zero (rad/(V s)), got {self.gain!r}')
-        time_constant = _positive_finite('time_constant', self.time_constant, 's')
-        gear_ratio = _positive_finite('gear_ratio', self.gear_ratio, '')
-        ts = _positive_finite('ts', self.ts, 's')
-        voltage_limit = _real('voltage_limit', self.voltage_limit)
+        time_constant = require_positive('time_constant', self.time_constant, 's')
+        gear_ratio = require_positive('gear_ratio', self.gear_ratio, '')
+        ts = require_positive('ts', self.ts, 's')
+        voltage_limit = require_real('voltage_limit', self.voltage_limit)
         if not voltage_limit > 0.0:
             raise ValueError(
                 f'voltage_limit must be > 0 V (inf for none), got {self.voltage_limit!r}')
@@ -165,7 +147,7 @@ class MotorModel:
                                    or counts <= 0):
             raise ValueError(
                 f'encoder_counts_per_rev must be a positive integer or None, got {counts!r}')
-        noise_std = _real('noise_std', self.noise_std)
+        noise_std = require_real('noise_std', self.noise_std)
         if not 0.0 <= noise_std < math.inf:
             raise ValueError(f'noise_std must be finite and >= 0 rad, got {self.noise_std!r}')
         seed = self.seed
@@ -212,7 +194,7 @@ class MotorModel:
 
         """
         for name, value in (('theta0', theta0), ('omega0', omega0)):
-            if not math.isfinite(_real(name, value)):
+            if not math.isfinite(require_real(name, value)):
                 raise ValueError(f'{name} must be finite, got {value!r}')
         state = self._state
         state.theta = float(theta0)

@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from resonant_ctrl.validation import require_finite
 from scipy.special import ellipe, ellipeinc
 
 DEFAULT_CENTER: tuple[float, float, float] = (0.0, 0.5, 0.2)
@@ -65,16 +66,6 @@ class EllipseSamples(NamedTuple):
     """Accelerations [m/s^2]."""
 
 
-def _require_finite(name: str, value: float) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a finite real number, got {value!r}') from None
-    if not math.isfinite(number):
-        raise ValueError(f'{name} must be a finite real number, got {value!r}')
-    return number
-
-
 @dataclass(frozen=True)
 class Ellipse:
     """
@@ -115,8 +106,8 @@ class Ellipse:
 
     def __post_init__(self) -> None:
         """Validate the fields and precompute the constants of the hot path."""
-        a = _require_finite('a', self.a)
-        b = _require_finite('b', self.b)
+        a = require_finite('a', self.a)
+        b = require_finite('b', self.b)
         if b <= 0.0:
             raise ValueError(f'b (semi-minor axis) must be > 0 m, got {self.b!r}')
         if a < b:
@@ -132,13 +123,13 @@ class Ellipse:
         if len(center) != 3:
             raise ValueError(
                 f'center must be three finite coordinates (x, y, z), got {self.center!r}')
-        center = tuple(_require_finite(f'center[{index}]', value)
+        center = tuple(require_finite(f'center[{index}]', value)
                        for index, value in enumerate(center))
-        yaw = _require_finite('yaw', self.yaw)
-        speed = _require_finite('speed', self.speed)
+        yaw = require_finite('yaw', self.yaw)
+        speed = require_finite('speed', self.speed)
         if speed <= 0.0:
             raise ValueError(f'speed must be > 0 m/s, got {self.speed!r}')
-        start_phase = _require_finite('start_phase', self.start_phase)
+        start_phase = require_finite('start_phase', self.start_phase)
 
         m = 1.0 - (b / a) ** 2
         perimeter = 4.0 * a * float(ellipe(m))
