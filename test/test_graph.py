@@ -13,12 +13,7 @@ import numpy as np
 import pytest
 from resonant_ctrl.analysis.report import analyze
 from resonant_ctrl.bag.reader import BagReader
-from resonant_ctrl.controller.bank import BankSettings, JointTuning
-from resonant_ctrl.graph.plan import load_params_file, node_parameters
-from resonant_ctrl.kinematics.arm import ArmGeometry
-from resonant_ctrl.params import arm_from, defaults, ellipse_from, MOTOR_SIM
-from resonant_ctrl.sim.closed_loop import simulate
-from resonant_ctrl.sim.motor import MotorBank, MotorModel
+from resonant_ctrl.sim.closed_loop import simulate_config
 
 PAPER_LOOP2_MM = 0.013606
 
@@ -35,21 +30,9 @@ def three_loops(tmp_path_factory):
 
 def oracle(steps):
     """Simulate the default config in one process with the same libraries."""
-    values = defaults(MOTOR_SIM)
-    values.update(node_parameters(load_params_file(ROOT / 'config' / 'tracking.yaml'),
-                                  'motor_sim'))
-    controller = node_parameters(load_params_file(ROOT / 'config' / 'tracking.yaml'),
-                                 'controller')
-    ellipse, arm = ellipse_from(values), arm_from(values)
-    joints = tuple(JointTuning(values[f'{j}.K'], values[f'{j}.T'], values[f'{j}.gear_ratio'],
-                               controller[f'{j}.lambda'], controller[f'{j}.voltage_limit'])
-                   for j in ('joint1', 'joint2', 'joint3'))
-    settings = BankSettings(joints, ellipse.omega0, 1e-3, controller['method'],
-                            controller['anti_windup'])
-    motors = MotorBank([MotorModel(gain=j.K, time_constant=j.T, gear_ratio=j.gear_ratio,
-                                   voltage_limit=values['voltage_limit']) for j in joints])
-    assert isinstance(arm, ArmGeometry)
-    return simulate(ellipse, arm, settings, motors, steps), ellipse.period
+    run, period = simulate_config(ROOT / 'config' / 'tracking.yaml', 3)
+    assert len(run.time) >= steps
+    return run, period
 
 
 def test_table1_pattern_in_the_graph(three_loops):
@@ -80,9 +63,11 @@ def test_graph_equals_the_closed_loop_oracle(three_loops):
     series = BagReader(bag).series(['/joint_states', '/motor_commands', '/joint_setpoints'])
     states = series['/joint_states'].values['position']
     run, _ = oracle(len(states))
-    assert np.max(np.abs(states - run.positions)) < 1e-12
-    assert np.max(np.abs(series['/joint_setpoints'].values['position'] - run.setpoints)) < 1e-12
-    assert np.max(np.abs(series['/motor_commands'].values['effort'] - run.voltages)) < 1e-9
+    n = len(states)
+    assert np.max(np.abs(states - run.positions[:n])) < 1e-12
+    assert np.max(np.abs(series['/joint_setpoints'].values['position']
+                         - run.setpoints[:n])) < 1e-12
+    assert np.max(np.abs(series['/motor_commands'].values['effort'] - run.voltages[:n])) < 1e-9
 
 
 def test_two_lockstep_runs_are_identical(tmp_path):

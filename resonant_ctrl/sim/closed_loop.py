@@ -14,9 +14,9 @@ import math
 from typing import Sequence
 
 import numpy as np
-from resonant_ctrl.controller.bank import BankSettings, ControllerBank
+from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
 from resonant_ctrl.kinematics.arm import ArmGeometry
-from resonant_ctrl.sim.motor import MotorBank
+from resonant_ctrl.sim.motor import MotorBank, MotorModel
 from resonant_ctrl.trajectory.ellipse import Ellipse
 
 
@@ -100,3 +100,62 @@ def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors:
 def loops_to_steps(loops: float, period: float, ts: float) -> int:
     """Return the number of steps in ``loops`` periods."""
     return int(round(loops * period / ts)) if math.isfinite(period) else 0
+
+
+def simulate_config(config: str, loops: float, lambda_factor: float | None = None,
+                    omega0: float | None = None) -> tuple[LoopRun, float]:
+    """
+    Simulate the configuration of a params file (as ``resonant-ctrl run`` would start it).
+
+    Parameters
+    ----------
+    config
+        Path of a ROS 2 params file (config/tracking.yaml).
+    loops
+        Number of trajectory loops.
+    lambda_factor
+        If given, every joint's λ = factor · T (overrides the file).
+    omega0
+        If given, the resonant frequency [rad/s]; else the file's, or the trajectory's.
+
+    Returns
+    -------
+    tuple[LoopRun, float]
+        The signals and the trajectory period [s].
+
+    """
+    from resonant_ctrl.graph.plan import load_params_file, node_parameters
+    from resonant_ctrl.params import (
+        arm_from, CONTROLLER, defaults, ellipse_from, JOINTS, MOTOR_SIM, spec_table)
+
+    data = load_params_file(config)
+
+    def values(node: str, specs: list) -> dict:
+        table = spec_table(specs)
+        result = defaults(specs)
+        for name, value in node_parameters(data, node).items():
+            if name in table:
+                result[name] = table[name].validate(value)
+        return result
+
+    sim, ctrl = values('motor_sim', MOTOR_SIM), values('controller', CONTROLLER)
+    ellipse, arm = ellipse_from(sim), arm_from(sim)
+    joints = tuple(JointTuning(
+        ctrl[f'{j}.K'], ctrl[f'{j}.T'], ctrl[f'{j}.gear_ratio'],
+        ctrl[f'{j}.lambda'] if lambda_factor is None else lambda_factor * ctrl[f'{j}.T'],
+        ctrl[f'{j}.voltage_limit']) for j in JOINTS)
+    w0 = omega0 or (ctrl['omega0'] if ctrl['omega0'] > 0 else ellipse.omega0)
+    settings = BankSettings(joints, w0, ctrl['ts'], ctrl['method'], ctrl['anti_windup'])
+    motors = MotorBank([MotorModel(
+        gain=sim[f'{j}.K'], time_constant=sim[f'{j}.T'], gear_ratio=sim[f'{j}.gear_ratio'],
+        ts=sim['ts'], voltage_limit=sim['voltage_limit'],
+        encoder_counts_per_rev=sim['encoder_counts_per_rev'] or None,
+        noise_std=sim['noise_std'], seed=sim['seed'] + i) for i, j in enumerate(JOINTS)])
+    if sim['use_initial_positions']:
+        start = sim['initial_positions']
+    else:
+        start = list(arm.inverse(ellipse.state(0.0).position, elbow=sim['arm.elbow']))
+    start = [q + offset for q, offset in zip(start, sim['initial_offset'])]
+    steps = int(round(loops * ellipse.period / settings.ts))
+    run = simulate(ellipse, arm, settings, motors, steps, start, sim['arm.elbow'])
+    return run, ellipse.period

@@ -1,0 +1,59 @@
+"""
+``resonant-ctrl simulate``: the closed loop of a configuration in one process, without ROS.
+
+The same computation as the lockstep graph (tested to agree to 1e-12), in well under a second
+for five loops: a tool for trying λ, ω0, the method or the plant before running the graph.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+import sys
+
+from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.paper import TABLE1_MM
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``simulate`` subcommand."""
+    parser = subparsers.add_parser(
+        'simulate', help='simulate the closed loop without ROS and print the per-loop errors',
+        description='Run trajectory, IK, the three controllers and the motors in one process '
+                    '(the lockstep graph\'s computation) and print the per-loop tip errors.')
+    parser.add_argument('--config', type=Path, default=None,
+                        help='ROS 2 params file (default: config/tracking.yaml)')
+    parser.add_argument('--loops', type=float, default=5, help='loops to simulate (default 5)')
+    parser.add_argument('--lambda-factor', type=float, default=None,
+                        help='override every joint: lambda = factor * T')
+    parser.add_argument('--omega0', type=float, default=None,
+                        help='override the resonant frequency [rad/s]')
+    parser.add_argument('--json', action='store_true', help='print JSON')
+    parser.set_defaults(handler=run)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate and print the table; exit 2 on invalid input."""
+    from resonant_ctrl.sim.closed_loop import simulate_config
+    if not args.loops > 0:
+        print(f'resonant-ctrl simulate: error: --loops must be > 0, got {args.loops}',
+              file=sys.stderr)
+        return 2
+    try:
+        result, period = simulate_config(args.config or default_config(), args.loops,
+                                         args.lambda_factor, args.omega0)
+    except ValueError as error:
+        print(f'resonant-ctrl simulate: error: {error}', file=sys.stderr)
+        return 2
+    errors_mm = [e * 1e3 for e in result.max_error_per_loop(period)]
+    peak = [float(v) for v in abs(result.voltages).max(axis=0)]
+    if args.json:
+        print(json.dumps({'period': period, 'max_error_mm': errors_mm, 'peak_voltage': peak}))
+        return 0
+    print(f'period {period:.6f} s; peak |u| per joint {", ".join(f"{v:.2f}" for v in peak)} V')
+    print(f'{"loop":>4}  {"max tip error [mm]":>18}  {"paper [mm]":>10}')
+    for index, error in enumerate(errors_mm):
+        print(f'{index + 1:>4}  {error:>18.6g}  {TABLE1_MM[min(index, 1)]:>10.6g}')
+    return 0
