@@ -21,7 +21,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser = subparsers.add_parser(
         'simulate', help='simulate the closed loop without ROS and print the per-loop errors',
         description='Run trajectory, IK, the three controllers and the motors in one process '
-                    '(the lockstep graph\'s computation) and print the per-loop tip errors.')
+                    "(the lockstep graph's computation) and print the per-loop tip errors.")
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS 2 params file (default: config/tracking.yaml)')
     parser.add_argument('--loops', type=float, default=5, help='loops to simulate (default 5)')
