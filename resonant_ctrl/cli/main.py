@@ -14,7 +14,7 @@ import sys
 from resonant_ctrl import __version__
 
 #: Subcommand modules; each has ``add_parser(subparsers)`` and ``run(args) -> int``.
-SUBCOMMANDS = ('design', 'simulate', 'run', 'analyze', 'replay')
+SUBCOMMANDS = ('design', 'simulate', 'run', 'analyze', 'replay', 'params')
 
 
 def build_parser() -> argparse.ArgumentParser:
