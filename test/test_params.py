@@ -38,7 +38,7 @@ def test_defaults_are_valid():
     (ParamSpec('x', 1.0, '', low=0.0, exclusive_low=True), 0.0, 'x = 0.0 is invalid: must be '
      'a finite number > 0'),
     (ParamSpec('x', 1.0, ''), math.nan, 'must be a finite number'),
-    (ParamSpec('x', 1.0, ''), 'a', 'x = \'a\' is invalid'),
+    (ParamSpec('x', 1.0, ''), 'a', "x = 'a' is invalid"),
     (ParamSpec('m', 'a', '', choices=('a', 'b')), 'c', 'must be one of a, b'),
     (ParamSpec('v', [0.0, 0.0, 0.0], '', length=3), [1.0], 'a list of 3 numbers'),
     (ParamSpec('n', 1, '', low=0, high=5), 6, 'an integer >= 0 and <= 5'),
