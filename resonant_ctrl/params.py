@@ -233,10 +233,68 @@ MOTOR_SIM = [MODE] + _joint_plant_specs() + ELLIPSE + ARM + [
               's', low=0.0, high=1e6),
     ParamSpec('timeout', 10.0, 'lockstep: give up when a command has not arrived after this '
               'long (wall clock)', 's', low=0.01, high=3600.0),
+    ParamSpec('clock_every', 10, 'lockstep: publish /clock every this many steps (the nodes '
+              'on sim time then see it advance in these increments; the trajectory looks far '
+              'enough ahead). 1 = every step, at a cost of one callback per node per step',
+              low=1, high=1000, read_only=True),
     ParamSpec('wait_for_subscribers', 2, 'lockstep: number of /joint_states subscribers to '
               'wait for before step 0', low=0, high=100),
     ParamSpec('progress_period', 1.0, 'print a progress line every this much wall time; 0 = '
               'never', 's', low=0.0, high=3600.0),
+]
+
+@dataclass(frozen=True)
+class StringListSpec(ParamSpec):
+    """A parameter holding a list of strings (``ParamSpec`` lists hold numbers)."""
+
+    def allowed(self) -> str:
+        """Return a short human description of the allowed values."""
+        return 'a list of strings'
+
+    def validate(self, value: Any) -> Any:
+        """Return ``value`` as a list of non-empty strings, or raise ``ValueError``."""
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(item, str) and item.strip() for item in value):
+            raise ValueError(f'{self.name} = {value!r} is invalid: must be {self.allowed()} '
+                             '(non-empty)')
+        return [item.strip() for item in value]
+
+
+#: The topics of the tracking graph, what ``mcap_logger`` records by default.
+GRAPH_TOPICS = ['/tip/reference', '/tip/actual', '/joint_setpoints', '/joint_states',
+                '/motor_commands', '/trajectory/omega0', '/clock', '/diagnostics']
+
+MCAP_LOGGER = [
+    ParamSpec('bag_path', '', 'bag directory to create (must not exist); required',
+              read_only=True),
+    StringListSpec('topics', list(GRAPH_TOPICS), 'topics to record; each is subscribed when '
+                   'its first publisher appears', read_only=True),
+    ParamSpec('all', False, 'record every topic that has a publisher (hidden ones excepted), '
+              'discovering new ones every discovery_period; topics is then ignored',
+              read_only=True),
+    ParamSpec('discovery_period', 0.5, 'how often the graph is searched for new topics and '
+              'publishers', 's', low=0.01, high=60.0, read_only=True),
+    ParamSpec('queue_depth', 1000, 'subscription history depth per topic (keep last): how '
+              'far the recorder may lag before a reliable publisher overwrites', low=1,
+              high=100000, read_only=True),
+    ParamSpec('compression', 'zstd', 'MCAP chunk compression', choices=('zstd', 'lz4', 'none'),
+              read_only=True),
+    ParamSpec('chunk_size', 768 * 1024, 'close a chunk at this uncompressed size', 'bytes',
+              low=1024, read_only=True),
+    ParamSpec('flush_interval', 1.0, 'close the open chunk and flush at least this often: '
+              'what a crash (SIGKILL) can lose at most; 0 = only by chunk_size', 's',
+              low=0.0, high=3600.0, read_only=True),
+    ParamSpec('fsync', False, 'fsync each chunk (survives power loss; costs a disk round '
+              'trip per chunk)', read_only=True),
+    ParamSpec('max_bag_size', 0, 'split to a new .mcap file at this size; 0 = never', 'bytes',
+              low=0, read_only=True),
+    ParamSpec('max_bag_duration', 0.0, 'split to a new .mcap file after this much log time; '
+              '0 = never', 's', low=0.0, high=1e6, read_only=True),
+    ParamSpec('run_config', '', "YAML params file of the run: stored in the bag with the "
+              "package version and the controller's design figures (Ms, Mp, Mn per joint); "
+              "'' = none", read_only=True),
+    ParamSpec('diagnostics_period', 1.0, 'period of the /diagnostics counts', 's', low=0.01,
+              high=60.0, read_only=True),
 ]
 
 NODE_PARAMETERS: dict[str, list[ParamSpec]] = {
@@ -244,6 +302,7 @@ NODE_PARAMETERS: dict[str, list[ParamSpec]] = {
     'ik': IK,
     'controller': CONTROLLER,
     'motor_sim': MOTOR_SIM,
+    'mcap_logger': MCAP_LOGGER,
 }
 
 

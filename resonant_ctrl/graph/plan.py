@@ -172,6 +172,13 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
     ts = float(node_parameters(data, 'motor_sim').get('ts', 1e-3))
     # A whole number of steps, so that the simulator and the trajectory agree on the last one.
     duration = round(loops * period / ts) * ts
+    clock_every = int(node_parameters(data, 'motor_sim').get('clock_every', 10))
+    lookahead = int(node_parameters(data, 'trajectory').get('lookahead_steps', 50))
+    if mode == 'lockstep' and lookahead < clock_every:
+        raise ValueError(
+            f'trajectory lookahead_steps = {lookahead} must be >= motor_sim clock_every = '
+            f'{clock_every}: the trajectory releases references only when /clock arrives, so '
+            'the controller would wait for a setpoint that is never published')
     _set(data, '/**', 'mode', mode)
     for node in SIM_TIME_NODES:
         _set(data, node, 'use_sim_time', mode == 'lockstep')

@@ -106,7 +106,7 @@ class MotorSimNode(Node):
         motors = self.motors.motors
         state.position = [m.measured_joint_position for m in motors]
         state.velocity = [m.joint_velocity for m in motors]
-        if self.lockstep:
+        if self.lockstep and self.step % self.values['clock_every'] == 0:
             self.clock_msg.clock = state.header.stamp
             self.clock_publisher.publish(self.clock_msg)
         self.state_publisher.publish(state)
