@@ -169,6 +169,28 @@ def _pair(a: Series, b: Series) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return common, ia[ka], ib[kb]
 
 
+def _sampled_at(a: Series, key: str, b: Series) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Pair ``a`` with ``b`` by stamp, or interpolate ``a`` at ``b``'s stamps.
+
+    In lockstep runs the stamps match exactly. In realtime runs the reference is stamped by its
+    own timer, so it is interpolated (cubic spline, per coordinate) at the stamps of ``b``
+    inside its time range. Returns the stamps, ``a``'s values at them and the indices into ``b``.
+    """
+    common, ia, ib = _pair(a, b)
+    sb, jb = _unique_by_stamp(b)
+    if len(common) >= 0.5 * len(sb):
+        return common, a.values[key][ia], ib
+    from scipy.interpolate import CubicSpline
+    sa, ja = _unique_by_stamp(a)
+    inside = (sb >= sa[0]) & (sb <= sa[-1])
+    if len(sa) < 4 or not np.any(inside):
+        return common, a.values[key][ia], ib
+    values = a.values[key][ja]
+    spline = CubicSpline((sa - sa[0]) * 1e-9, values, axis=0)
+    return sb[inside], spline((sb[inside] - sa[0]) * 1e-9), jb[inside]
+
+
 def _column_order(reference: tuple[str, ...], other: tuple[str, ...], width: int) -> list[int]:
     """Return the columns of ``other`` in the joint order of ``reference`` (by name if both)."""
     if reference and other and set(reference[:width]) <= set(other):
@@ -239,24 +261,22 @@ def align(run: RunData) -> Aligned:
     if ref is None or act is None or ref.stamp_ns is None or act.stamp_ns is None:
         raise ValueError(f'bag {run.path}: {names.reference} and {names.actual} must be '
                          'non-empty geometry_msgs/PointStamped topics')
-    stamps, ir, ia = _pair(ref, act)
+    stamps, p_ref, ia = _sampled_at(ref, 'point', act)
     if not len(stamps):
         raise ValueError(f'bag {run.path}: no stamp of {names.reference} matches one of '
                          f'{names.actual}')
     t0 = int(stamps[0])
-    p_ref = ref.values['point'][ir]
     p_act = act.values['point'][ia]
     out = Aligned(
         t0_ns=t0, tip_t=(stamps - t0) * 1e-9, tip_reference=p_ref, tip_actual=p_act,
         tip_error=np.linalg.norm(p_act - p_ref, axis=1),
-        unpaired_reference=len(np.unique(ref.stamp_ns)) - len(stamps),
-        unpaired_actual=len(np.unique(act.stamp_ns)) - len(stamps))
+        unpaired_reference=max(0, len(np.unique(ref.stamp_ns)) - len(stamps)),
+        unpaired_actual=max(0, len(np.unique(act.stamp_ns)) - len(stamps)))
 
     sp, st = run.get(names.setpoints), run.get(names.states)
     if (sp is not None and st is not None and sp.stamp_ns is not None
             and st.stamp_ns is not None):
-        common, i_sp, i_st = _pair(sp, st)
-        q_sp = sp.values['position'][i_sp]
+        common, q_sp, i_st = _sampled_at(sp, 'position', st)
         q_st = st.values['position'][i_st]
         width = min(q_sp.shape[1], q_st.shape[1])
         order = _column_order(sp.names, st.names, width)
