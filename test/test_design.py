@@ -182,3 +182,34 @@ def test_plant_validation(kwargs, message):
 def test_design_validation(lam, w0, message):
     with pytest.raises(ValueError, match=message):
         design_resonant(PLANT, lam, w0)
+
+
+def test_second_harmonic_design_has_exact_poles_and_meets_its_conditions():
+    design = design_resonant(PLANT, 10 * PAPER_T, W0, harmonics=2)
+    roots = np.roots(design.den)
+    for target in (0.0, 1j * W0, -1j * W0, 2j * W0, -2j * W0):
+        assert min(abs(roots - target)) < 1e-7
+    n = design.etas.numerator()
+    d = target_denominator(PAPER_T, design.lam, 2)
+    for w in (W0, 2 * W0):
+        assert abs((np.polyval(d, 1j * w) - np.polyval(n, 1j * w)) / np.polyval(d, 1j * w)) < 1e-12
+    assert abs(np.polyval(n, -1.0 / PAPER_T)) < 1e-12
+    s = 1j * np.logspace(-2, 4, 200)
+    s = s[np.min(np.abs(np.abs(s)[:, None] - np.array([W0, 2 * W0])), axis=1) > 1e-3]
+    loop = design.frequency_response(s) * PLANT.frequency_response(s)
+    target = np.polyval(n, s) / np.polyval(d, s)
+    assert np.max(np.abs(loop / (1 + loop) / target - 1)) < 1e-8
+    assert np.max(np.abs(design.parallel().evaluate(s + 0.01)
+                         / design.frequency_response(s + 0.01) - 1)) < 1e-8
+
+
+def test_general_solver_reduces_to_the_paper_for_one_harmonic():
+    from resonant_ctrl.controller.design import solve_harmonic_etas
+    a = solve_harmonic_etas(PAPER_T, 10 * PAPER_T, W0, 1)
+    b = closed_form_etas(PAPER_T, 10 * PAPER_T, W0)
+    assert a.values == pytest.approx(b.values, rel=1e-12)
+
+
+def test_too_many_harmonics_are_refused():
+    with pytest.raises(ValueError, match='harmonics must be an integer from 1 to 2'):
+        design_resonant(PLANT, 10 * PAPER_T, W0, harmonics=3)

@@ -168,3 +168,24 @@ def test_controller_validation():
         DiscreteController(discrete, -1.0)
     with pytest.raises(ValueError, match='error must be a finite number'):
         DiscreteController(discrete).step_checked(float('nan'))
+
+
+def test_two_harmonics_tracked_with_zero_steady_state_error():
+    design = design_resonant(PLANT, 10 * PAPER_T, W0, harmonics=2)
+    discrete = discretize(design, TS)
+    poles = np.roots([1.0, discrete.harmonics[0].a1, discrete.harmonics[0].a2])
+    assert np.max(np.abs(np.abs(np.angle(poles)) - 2 * W0 * TS)) < 1e-12
+    controller = DiscreteController(discrete)
+
+    def reference(k):
+        t = k * TS
+        return 20.0 + 80.0 * math.sin(W0 * t) + 30.0 * math.cos(2 * W0 * t)
+
+    outputs, _ = simulate(controller, reference, 9000)
+    errors = np.array([reference(k) for k in range(9000)]) - outputs
+    assert np.max(np.abs(errors[6000:])) / 80.0 < 1e-9
+    # One resonant pair only: the second harmonic stays in the error.
+    single = DiscreteController(discretize(DESIGN, TS))
+    outputs, _ = simulate(single, reference, 9000)
+    errors = np.array([reference(k) for k in range(9000)]) - outputs
+    assert np.max(np.abs(errors[6000:])) / 80.0 > 1e-6

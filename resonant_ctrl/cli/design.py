@@ -48,6 +48,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     frequency.add_argument('--omega0', type=float,
                            help='resonant frequency [rad/s] (default sqrt(1.677), the paper)')
     frequency.add_argument('--period', type=float, help='reference period [s]: omega0 = 2π/period')
+    parser.add_argument('--harmonics', type=int, default=1,
+                        help='resonant pairs at k*omega0, k = 1..N (default 1, the paper; 2 '
+                             'also rejects the second harmonic)')
     parser.add_argument('--ts', type=float, default=1e-3, help='sample time [s] (default 0.001)')
     parser.add_argument('--method', choices=METHODS, default='tustin_prewarp',
                         help='discretisation method (default tustin_prewarp)')
@@ -93,9 +96,11 @@ def report(design: ResonantDesign, figures: Robustness, discrete: DiscreteResona
     def frequency(peak: Any) -> float | None:
         return None if math.isinf(peak.frequency) else peak.frequency
 
+    names = ['integrator', 'lag', 'resonant'] + [
+        f'harmonic{k}' for k in range(2, design.harmonics + 1)]
     sections = {
         name: {'b': [s.b0, s.b1, s.b2], 'a': [1.0, s.a1, s.a2]}
-        for name, s in zip(('integrator', 'lag', 'resonant'), discrete.sections)
+        for name, s in zip(names, discrete.sections)
     }
     result = {
         'plant': {'K': design.plant.K, 'T': design.plant.T},
@@ -109,6 +114,8 @@ def report(design: ResonantDesign, figures: Robustness, discrete: DiscreteResona
             'integrator': pf.integrator,
             'lag': {'num': [pf.lag_b1, pf.lag_b0], 'den': [1.0, pf.lag_pole]},
             'resonant': {'num': [pf.res_c1, pf.res_c0], 'den': [1.0, 0.0, pf.omega0 ** 2]},
+            'harmonics': [{'num': [c1, c0], 'den': [1.0, 0.0, w * w]}
+                          for c1, c0, w in pf.harmonics],
         },
         'Ms': figures.Ms.value, 'Ms_frequency': frequency(figures.Ms),
         'Mp': figures.Mp.value, 'Mp_frequency': frequency(figures.Mp),
@@ -156,17 +163,19 @@ def format_human(data: dict[str, Any], design: ResonantDesign) -> str:
         f'Plant      G(s) = {design.plant.K:.6g} / (s ({t:.6g} s + 1))',
         f'Tuning     lambda = {design.lam:.6g} s ({design.lam / t:.4g} T), '
         f'omega0 = {design.omega0:.6g} rad/s (omega0² = {design.omega0 ** 2:.6g}, '
-        f'period {2 * math.pi / design.omega0:.6g} s)',
-        'eta1..4    ' + ', '.join(f'{e:.6g}' for e in data['etas']),
+        f'period {2 * math.pi / design.omega0:.6g} s), harmonics {design.harmonics}',
+        'etas       ' + ', '.join(f'{e:.6g}' for e in data['etas']),
         '',
         'C(s), zpk form (eq. 9)',
         f'  {data["gain"]:.5g} {_product(design.zeros)} / '
-        f'({_product(design.poles[[0, 3, 1, 2]])})',
+        f'({_product(design.poles)})',
         '',
         'C(s), parallel form (eq. 10)',
         f'  {pf["integrator"]:.7g}/s + ({pf["lag"]["num"][0]:.5g} s + {pf["lag"]["num"][1]:.7g})'
         f'/(s + {pf["lag"]["den"][1]:.10g}) + ({pf["resonant"]["num"][0]:.7g} s + '
-        f'{pf["resonant"]["num"][1]:.7g})/(s² + {pf["resonant"]["den"][2]:.6g})',
+        f'{pf["resonant"]["num"][1]:.7g})/(s² + {pf["resonant"]["den"][2]:.6g})'
+        + ''.join(f' + ({h["num"][0]:.7g} s + {h["num"][1]:.7g})/(s² + {h["den"][2]:.6g})'
+                  for h in pf['harmonics']),
         '',
         'Robustness',
         f'  Ms = {data["Ms"]:.4f} at {data["Ms_frequency"]:.4g} rad/s   (max |S|, paper 1.36)',
@@ -195,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``resonant-ctrl design``; exit code 2 on invalid parameters."""
     try:
         plant, lam, omega0 = _resolve(args)
-        design = design_resonant(plant, lam, omega0)
+        design = design_resonant(plant, lam, omega0, args.harmonics)
         discrete = discretize(design, args.ts, args.method)
         if args.voltage_limit is not None and not (math.isfinite(args.voltage_limit)
                                                    and args.voltage_limit > 0):

@@ -17,6 +17,12 @@ interpolation conditions on ``F(s) = D(s) - N(s)`` (the numerator of ``1 - T``):
 Then ``F(s) = s² (s² + ω0²) (T s + 1) q(s)`` with ``q`` linear, and
 
     C(s) = N(s) / (K s (s² + ω0²) q(s))      (eq. 8),  q(s) = T²λ (Tλ s + 2T + 3λ).
+
+Higher harmonics (the paper's outlook) follow the same way: to track ``k ω0`` for
+``k = 1..H``, take ``N`` of degree ``M = 2H + 2``, ``D(s) = (λ s + 1)² (T s + 1)^M`` and the
+conditions ``F'(0) = 0``, ``F(±i k ω0) = 0`` for every k and ``N(-1/T) = 0``; then
+``F = s² Π(s² + k²ω0²) (T s + 1) q(s)``, again with ``q`` linear, and the controller gains one
+resonant pair per harmonic. ``H = 1`` is the paper's controller.
 """
 
 from __future__ import annotations
@@ -32,20 +38,43 @@ from resonant_ctrl.validation import require_finite, require_positive
 
 #: Relative size of the polynomial-division remainder above which the design is rejected.
 _REMAINDER_TOLERANCE = 1e-9
+#: Largest number of resonant pairs the design accepts.
+MAX_HARMONICS = 2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Etas:
-    """The free parameters η1..η4 of the target ``T(s)`` (eq. 5)."""
+    """The free parameters η1..η_M of the target ``T(s)`` (eq. 5: M = 4)."""
 
-    eta1: float
-    eta2: float
-    eta3: float
-    eta4: float
+    values: tuple[float, ...]
+
+    def __init__(self, *values: float) -> None:
+        """Keep η1, η2, ... in order."""
+        object.__setattr__(self, 'values', tuple(float(v) for v in values))
+
+    @property
+    def eta1(self) -> float:
+        """Return η1."""
+        return self.values[0]
+
+    @property
+    def eta2(self) -> float:
+        """Return η2."""
+        return self.values[1]
+
+    @property
+    def eta3(self) -> float:
+        """Return η3."""
+        return self.values[2]
+
+    @property
+    def eta4(self) -> float:
+        """Return η4."""
+        return self.values[3]
 
     def numerator(self) -> np.ndarray:
         """Return ``N(s)`` coefficients, highest power first."""
-        return np.array([self.eta4, self.eta3, self.eta2, self.eta1, 1.0])
+        return np.array(self.values[::-1] + (1.0,))
 
 
 @dataclass(frozen=True)
@@ -64,11 +93,16 @@ class ParallelForm:
     res_c1: float
     res_c0: float
     omega0: float
+    #: Resonant terms of the higher harmonics, ``(c1, c0, k ω0)`` for k = 2..H.
+    harmonics: tuple[tuple[float, float, float], ...] = ()
 
     def evaluate(self, s: complex | np.ndarray) -> complex | np.ndarray:
         """Evaluate the sum of the branches at complex frequencies ``s``."""
-        return (self.integrator / s + (self.lag_b1 * s + self.lag_b0) / (s + self.lag_pole)
-                + (self.res_c1 * s + self.res_c0) / (s * s + self.omega0 ** 2))
+        total = (self.integrator / s + (self.lag_b1 * s + self.lag_b0) / (s + self.lag_pole)
+                 + (self.res_c1 * s + self.res_c0) / (s * s + self.omega0 ** 2))
+        for c1, c0, w in self.harmonics:
+            total = total + (c1 * s + c0) / (s * s + w * w)
+        return total
 
 
 @dataclass(frozen=True)
@@ -93,6 +127,8 @@ class ResonantDesign:
         ``K s (s² + ω0²) q(s)``.
     lag_factor
         ``q(s) = (q1, q0)``.
+    harmonics
+        Number H of resonant pairs, at ``k ω0`` for ``k = 1..H`` (1: the paper).
 
     """
 
@@ -103,6 +139,12 @@ class ResonantDesign:
     num: np.ndarray
     den: np.ndarray
     lag_factor: tuple[float, float]
+    harmonics: int = 1
+
+    @property
+    def frequencies(self) -> tuple[float, ...]:
+        """Return the resonant frequencies ``k ω0``, k = 1..H [rad/s]."""
+        return tuple(k * self.omega0 for k in range(1, self.harmonics + 1))
 
     @property
     def lag_pole(self) -> float:
@@ -125,8 +167,9 @@ class ResonantDesign:
 
     @property
     def poles(self) -> np.ndarray:
-        """Poles of ``C(s)``: exactly ``0``, ``±iω0`` and ``-q0/q1``."""
-        return np.array([0.0, 1j * self.omega0, -1j * self.omega0, -self.lag_pole])
+        """Poles of ``C(s)``: exactly ``0``, ``±i k ω0`` and ``-q0/q1``."""
+        pairs = [p for w in self.frequencies for p in (1j * w, -1j * w)]
+        return np.array([0.0] + pairs + [-self.lag_pole])
 
     def transfer_function(self) -> ct.TransferFunction:
         """Return ``C(s)`` as a python-control transfer function (eq. 8)."""
@@ -147,28 +190,34 @@ class ResonantDesign:
         Residues are evaluated at the exact poles, so the branches carry no root-finding error.
         """
         q1, q0 = self.lag_factor
-        k, w0, p = self.plant.K, self.omega0, self.lag_pole
+        k, p = self.plant.K, self.lag_pole
+        ws = self.frequencies
         n = self.num
-        integrator = np.polyval(n, 0.0) / (k * w0 ** 2 * q0)
+        integrator = np.polyval(n, 0.0) / (k * math.prod(w * w for w in ws) * q0)
         b1 = self.gain
-        lag_residue = np.polyval(n, -p) / (k * (-p) * (p * p + w0 ** 2) * q1)
-        jw = 1j * w0
-        rho = np.polyval(n, jw) / (k * jw * 2.0 * jw * (q1 * jw + q0))
+        lag_residue = np.polyval(n, -p) / (k * (-p) * math.prod(p * p + w * w for w in ws) * q1)
+        terms = []
+        for index, w in enumerate(ws):
+            jw = 1j * w
+            others = math.prod(v * v - w * w for j, v in enumerate(ws) if j != index)
+            rho = np.polyval(n, jw) / (k * jw * 2.0 * jw * others * (q1 * jw + q0))
+            terms.append((float(2.0 * rho.real), float(-2.0 * w * rho.imag), w))
         return ParallelForm(
             integrator=float(integrator),
             lag_b1=float(b1),
             lag_b0=float(lag_residue + b1 * p),
             lag_pole=float(p),
-            res_c1=float(2.0 * rho.real),
-            res_c0=float(-2.0 * w0 * rho.imag),
-            omega0=w0,
+            res_c1=terms[0][0],
+            res_c0=terms[0][1],
+            omega0=self.omega0,
+            harmonics=tuple(terms[1:]),
         )
 
 
-def target_denominator(t: float, lam: float) -> np.ndarray:
-    """Return ``D(s) = (λ s + 1)² (T s + 1)⁴``, highest power first."""
-    d = np.polymul(np.polymul([lam, 1.0], [lam, 1.0]), [1.0])
-    for _ in range(4):
+def target_denominator(t: float, lam: float, harmonics: int = 1) -> np.ndarray:
+    """Return ``D(s) = (λ s + 1)² (T s + 1)^(2H+2)``, highest power first (H = 1: eq. 5)."""
+    d = np.polymul([lam, 1.0], [lam, 1.0])
+    for _ in range(2 * harmonics + 2):
         d = np.polymul(d, [t, 1.0])
     return d
 
@@ -212,7 +261,47 @@ def solve_etas(t: float, lam: float, omega0: float) -> Etas:
         -t ** 4,
     ])
     eta = np.linalg.solve(a, rhs)
-    return Etas(*(float(x) for x in eta))
+    return Etas(*eta)
+
+
+def solve_harmonic_etas(t: float, lam: float, omega0: float, harmonics: int) -> Etas:
+    """
+    Solve the interpolation conditions for ``H = harmonics`` resonant pairs at ``k ω0``.
+
+    With ``e_j = d_j - η_j`` the conditions at ``i ω_k`` split into an even and an odd
+    Vandermonde system in ``ω_k²`` (after dividing out the factors that ``F'(0) = 0`` removes);
+    with ``T^(M+2) N(-1/T) = 0`` they form one linear system, solved with its columns scaled by
+    the size of the ``d_j``. For ``harmonics = 1`` this is :func:`solve_etas`.
+    """
+    m = 2 * harmonics + 2
+    d = target_denominator(t, lam, harmonics)[::-1]  # d[j] multiplies s**j, j = 0..M+2
+    xs = [(k * omega0) ** 2 for k in range(1, harmonics + 1)]
+    unknowns = list(range(2, m + 1))  # e_2..e_M; e_1 = 0
+    column = {j: i for i, j in enumerate(unknowns)}
+    rows, rhs = [], []
+    for parity in (0, 1):  # even j = 2m', odd j = 2m' + 1
+        for x in xs:
+            row = np.zeros(len(unknowns))
+            value = 0.0
+            for j in range(2 + parity, m + 3):
+                if (j - parity) % 2:
+                    continue
+                power = (j - parity) // 2
+                coefficient = (-1) ** power * x ** (power - 1)
+                if j <= m:
+                    row[column[j]] = coefficient
+                else:
+                    value -= coefficient * d[j]  # e_j = d_j beyond the degree of N
+            rows.append(row)
+            rhs.append(value)
+    row = np.array([(-1) ** j * t ** (m + 2 - j) for j in unknowns])
+    rows.append(row)
+    rhs.append(-d[m + 1] * (-1) ** (m + 1) * t - d[m + 2] * (-1) ** (m + 2))
+    a, b = np.array(rows), np.array(rhs)
+    scale = np.array([abs(d[j]) or 1.0 for j in unknowns])
+    e = np.linalg.solve(a * scale, b) * scale
+    eta = [d[1]] + [d[j] - e[column[j]] for j in unknowns]
+    return Etas(*eta)
 
 
 def closed_form_etas(t: float, lam: float, omega0: float) -> Etas:
@@ -224,12 +313,12 @@ def closed_form_etas(t: float, lam: float, omega0: float) -> Etas:
     """
     w2 = omega0 * omega0
     return Etas(
-        eta1=2 * lam + 4 * t,
-        eta2=-2 * t ** 3 * lam * w2 - 3 * t ** 2 * lam ** 2 * w2 + 6 * t ** 2 + 8 * t * lam
+        2 * lam + 4 * t,
+        -2 * t ** 3 * lam * w2 - 3 * t ** 2 * lam ** 2 * w2 + 6 * t ** 2 + 8 * t * lam
         + lam ** 2,
-        eta3=-2 * t * (t ** 3 * lam * w2 + 2 * t ** 2 * lam ** 2 * w2 - 2 * t ** 2 - 6 * t * lam
-                       - 2 * lam ** 2),
-        eta4=-t ** 4 * lam ** 2 * w2 + t ** 4 + 6 * t ** 3 * lam + 3 * t ** 2 * lam ** 2,
+        -2 * t * (t ** 3 * lam * w2 + 2 * t ** 2 * lam ** 2 * w2 - 2 * t ** 2 - 6 * t * lam
+                  - 2 * lam ** 2),
+        -t ** 4 * lam ** 2 * w2 + t ** 4 + 6 * t ** 3 * lam + 3 * t ** 2 * lam ** 2,
     )
 
 
@@ -245,7 +334,8 @@ def paper_eq8(plant: MotorPlant, lam: float, omega0: float) -> ct.TransferFuncti
     return ct.tf(num, den)
 
 
-def design_resonant(plant: MotorPlant, lam: float, omega0: float) -> ResonantDesign:
+def design_resonant(plant: MotorPlant, lam: float, omega0: float,
+                    harmonics: int = 1) -> ResonantDesign:
     """
     Design the resonant controller of the paper for ``plant``, λ and ω0.
 
@@ -257,11 +347,15 @@ def design_resonant(plant: MotorPlant, lam: float, omega0: float) -> ResonantDes
         Tuning time constant λ [s], > 0: the closed loop has a double pole at ``-1/λ``.
     omega0
         Resonant frequency [rad/s], > 0: the fundamental of the reference.
+    harmonics
+        Number of resonant pairs, at ``k ω0`` for ``k = 1..harmonics`` (1 or 2; 1 is the
+        paper's controller).
 
     Returns
     -------
     ResonantDesign
-        The controller, with exact poles at ``0``, ``±iω0`` and ``-(2T + 3λ)/(Tλ)``.
+        The controller, with exact poles at ``0``, ``±i k ω0`` and ``-q0/q1``
+        (``-(2T + 3λ)/(Tλ)`` for one harmonic).
 
     Raises
     ------
@@ -276,21 +370,33 @@ def design_resonant(plant: MotorPlant, lam: float, omega0: float) -> ResonantDes
             f'omega0 must be > 0 rad/s, got {omega0!r} (at 0 the resonant pair would merge '
             'with the integrator into a triple pole at s = 0, which this design does not '
             'realise)')
+    if isinstance(harmonics, bool) or not isinstance(harmonics, int) or not (
+            1 <= harmonics <= MAX_HARMONICS):
+        raise ValueError(f'harmonics must be an integer from 1 to {MAX_HARMONICS}, got '
+                         f'{harmonics!r} (beyond, the interpolation system is too ill '
+                         'conditioned in float64)')
     t = plant.T
-    etas = solve_etas(t, lam, omega0)
+    etas = (solve_etas(t, lam, omega0) if harmonics == 1
+            else solve_harmonic_etas(t, lam, omega0, harmonics))
     n = etas.numerator()
-    f = np.polysub(target_denominator(t, lam), n)
-    known = np.polymul(np.polymul([1.0, 0.0, 0.0], [1.0, 0.0, omega0 ** 2]), [t, 1.0])
+    f = np.polysub(target_denominator(t, lam, harmonics), n)
+    resonances = [1.0]
+    for k in range(1, harmonics + 1):
+        resonances = np.polymul(resonances, [1.0, 0.0, (k * omega0) ** 2])
+    known = np.polymul(np.polymul([1.0, 0.0, 0.0], resonances), [t, 1.0])
     q, remainder = np.polydiv(f, known)
     scale = np.max(np.abs(f))
     if np.max(np.abs(remainder)) > _REMAINDER_TOLERANCE * scale or len(q) != 2:
         raise ValueError(
             f'the interpolation conditions are inconsistent for T={t}, lambda={lam}, '
-            f'omega0={omega0}: 1 - T(s) does not factor as s²(s²+ω0²)(Ts+1)q(s)')
-    q1, q0 = float(q[0]), float(q[1])
-    den = np.polymul(np.polymul([plant.K, 0.0], [1.0, 0.0, omega0 ** 2]), [q1, q0])
+            f'omega0={omega0}: 1 - T(s) does not factor as s²Π(s²+k²ω0²)(Ts+1)q(s)')
+    # The two top coefficients of F fix q exactly (the Π factor only adds even powers).
+    top = target_denominator(t, lam, harmonics)
+    q1 = float(top[0] / t)
+    q0 = float((top[1] - q1) / t)
+    den = np.polymul(np.polymul([plant.K, 0.0], resonances), [q1, q0])
     return ResonantDesign(plant=plant, lam=lam, omega0=omega0, etas=etas, num=n, den=den,
-                          lag_factor=(q1, q0))
+                          lag_factor=(q1, q0), harmonics=harmonics)
 
 
 def omega0_from_period(period: float) -> float:

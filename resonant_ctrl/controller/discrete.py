@@ -31,16 +31,24 @@ ANTI_WINDUP_MODES = ('back_calculation', 'conditional', 'none')
 
 
 def _saturated_mode_spectral_radius(discrete: DiscreteResonant, k_aw: float) -> float:
-    """Spectral radius of the integrator + resonant branches in the back-calculation loop."""
-    i, r = discrete.integrator, discrete.resonant
-    # M(z) = integrator + resonant; while saturated, x = e + k_aw (u - v) with u held: the
-    # branches see the loop 1 / (1 + k_aw z⁻¹ M(z)) (the correction acts one step later).
-    m_num = np.polyadd(np.polymul([i.b0, i.b1, 0.0], [1.0, r.a1, r.a2]),
-                       np.polymul([r.b0, r.b1, r.b2], [1.0, i.a1, 0.0]))
-    m_den = np.polymul([1.0, i.a1, 0.0], [1.0, r.a1, r.a2])
-    # In powers of z: z·den(z) + k_aw·num(z) (both as z⁻¹ polynomials scaled by z⁴).
-    char = np.polyadd(np.concatenate([m_den, [0.0]]), k_aw * np.concatenate([[0.0], m_num]))
-    return float(np.max(np.abs(np.roots(char))))
+    """Spectral radius of the integrator and resonant branches in the back-calculation loop."""
+    # M(z) = integrator + resonant sections; while saturated, x = e + k_aw (u - v) with u held:
+    # the branches see the loop 1 / (1 + k_aw z⁻¹ M(z)) (the correction acts one step later).
+    marginal = [discrete.integrator, discrete.resonant, *discrete.harmonics]
+    dens = [np.array([1.0, m.a1, m.a2]) for m in marginal]
+    m_den = np.array([1.0])
+    for den in dens:
+        m_den = np.convolve(m_den, den)
+    m_num = np.zeros(len(m_den))
+    for i, section in enumerate(marginal):
+        term = np.array([section.b0, section.b1, section.b2])
+        for j, den in enumerate(dens):
+            if j != i:
+                term = np.convolve(term, den)
+        m_num = m_num + term
+    # In powers of z: den(z) + k_aw z⁻¹ num(z), both as z⁻¹ polynomials.
+    char = np.concatenate([m_den, [0.0]]) + k_aw * np.concatenate([[0.0], m_num])
+    return float(np.max(np.abs(np.roots(np.trim_zeros(char, 'b')))))
 
 
 def default_tracking_gain(discrete: DiscreteResonant) -> float:
@@ -76,6 +84,7 @@ class DiscreteController:
         'discrete', 'voltage_limit', 'anti_windup', 'tracking_gain',
         '_ib0', '_ib1', '_lb0', '_lb1', '_la1', '_rb0', '_rb1', '_rb2', '_ra1',
         '_zi', '_zl', '_zr1', '_zr2', '_excess', '_conditional', '_saturated',
+        '_harmonics', '_zh',
     )
 
     def __init__(self, discrete: DiscreteResonant, voltage_limit: float = math.inf,
@@ -100,6 +109,8 @@ class DiscreteController:
         self._ib0, self._ib1 = i.b0, i.b1
         self._lb0, self._lb1, self._la1 = lag.b0, lag.b1, lag.a1
         self._rb0, self._rb1, self._rb2, self._ra1 = r.b0, r.b1, r.b2, r.a1
+        # Higher harmonics (resonant sections with a2 = 1): generic loop, empty for the paper.
+        self._harmonics = [(h.b0, h.b1, h.b2, h.a1) for h in discrete.harmonics]
         self.reset()
 
     def reset(self) -> None:
@@ -110,6 +121,7 @@ class DiscreteController:
         self._zr2 = 0.0
         self._excess = 0.0
         self._saturated = False
+        self._zh = [[0.0, 0.0] for _ in self._harmonics]
 
     @property
     def saturated(self) -> bool:
@@ -136,6 +148,9 @@ class DiscreteController:
         yl = self._lb0 * error + self._zl
         yr = self._rb0 * xa + self._zr1
         v = yi + yl + yr
+        if self._harmonics:
+            outputs = [h[0] * xa + z[0] for h, z in zip(self._harmonics, self._zh)]
+            v += sum(outputs)
         limit = self.voltage_limit
         u = limit if v > limit else (-limit if v < -limit else v)
         self._saturated = u != v
@@ -145,16 +160,24 @@ class DiscreteController:
             self._zi = self._ib1 * xa + yi
             self._zr1 = self._rb1 * xa - self._ra1 * yr + self._zr2
             self._zr2 = self._rb2 * xa - yr
+            if self._harmonics:
+                for (b0, b1, b2, a1), z, y in zip(self._harmonics, self._zh, outputs):
+                    z[0] = b1 * xa - a1 * y + z[1]
+                    z[1] = b2 * xa - y
         self._excess = u - v
         return u
 
-    def state(self) -> tuple[float, float, float, float, float]:
+    def state(self) -> tuple[float, ...]:
         """Return a snapshot of the section states and the anti-windup excess."""
-        return (self._zi, self._zl, self._zr1, self._zr2, self._excess)
+        return (self._zi, self._zl, self._zr1, self._zr2, self._excess) + tuple(
+            x for z in self._zh for x in z)
 
-    def load_state(self, state: tuple[float, float, float, float, float]) -> None:
+    def load_state(self, state: tuple[float, ...]) -> None:
         """Continue from a state returned by :meth:`state` (bumpless re-tuning)."""
-        self._zi, self._zl, self._zr1, self._zr2, self._excess = (float(x) for x in state)
+        self._zi, self._zl, self._zr1, self._zr2, self._excess = (float(x) for x in state[:5])
+        rest = [float(x) for x in state[5:]]
+        for index, z in enumerate(self._zh):
+            z[:] = rest[2 * index:2 * index + 2] or [0.0, 0.0]
 
     def step_checked(self, error: float) -> float:
         """Like :meth:`step`, but reject a non-finite error with ``ValueError``."""

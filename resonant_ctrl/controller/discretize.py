@@ -74,6 +74,9 @@ class DiscreteResonant:
         Sample time [s].
     integrator, lag, resonant
         The three sections of eq. (10).
+    harmonics
+        One resonant section per higher harmonic ``k ω0``, k = 2..H (empty for the paper's
+        controller).
 
     """
 
@@ -83,11 +86,12 @@ class DiscreteResonant:
     integrator: Section
     lag: Section
     resonant: Section
+    harmonics: tuple[Section, ...] = ()
 
     @property
-    def sections(self) -> tuple[Section, Section, Section]:
-        """Return the three sections, in the order integrator, lag, resonant."""
-        return (self.integrator, self.lag, self.resonant)
+    def sections(self) -> tuple[Section, ...]:
+        """Return the sections: integrator, lag, resonant, then the higher harmonics."""
+        return (self.integrator, self.lag, self.resonant) + self.harmonics
 
     def frequency_response(self, omega: float | np.ndarray) -> complex | np.ndarray:
         """Evaluate ``C(e^{iωTs})`` at frequencies ``omega`` [rad/s]."""
@@ -97,7 +101,7 @@ class DiscreteResonant:
     def transfer_function(self) -> ct.TransferFunction:
         """Return the sum of the sections as one discrete transfer function (for analysis)."""
         total = self.integrator.transfer_function(self.ts)
-        for section in (self.lag, self.resonant):
+        for section in self.sections[1:]:
             total = total + section.transfer_function(self.ts)
         return total
 
@@ -176,18 +180,25 @@ def nyquist_limit(design: ResonantDesign) -> float:
     resonant frequency must both lie below the Nyquist frequency ``π / Ts``; beyond it a
     discrete section can no longer represent the branch (its frequency aliases).
     """
-    return math.pi / max(design.lag_pole, design.omega0)
+    return math.pi / max(design.lag_pole, max(design.frequencies))
 
 
 def _build(design: ResonantDesign, ts: float, method: str) -> DiscreteResonant:
     pf: ParallelForm = design.parallel()
+
+    def bilinear_constant(w: float) -> float:
+        return w / math.tan(w * ts / 2.0) if method == 'tustin_prewarp' else 2.0 / ts
+
     w0 = design.omega0
-    c = w0 / math.tan(w0 * ts / 2.0) if method == 'tustin_prewarp' else 2.0 / ts
+    c = bilinear_constant(w0)
     return DiscreteResonant(
         design=design, method=method, ts=ts,
         integrator=_integrator(pf.integrator, ts, method, c),
         lag=_lag(pf.lag_b1, pf.lag_b0, pf.lag_pole, ts, method, c),
         resonant=_resonant(pf.res_c1, pf.res_c0, w0, ts, method, c),
+        # Each harmonic is prewarped at its own frequency.
+        harmonics=tuple(_resonant(c1, c0, w, ts, method, bilinear_constant(w))
+                        for c1, c0, w in pf.harmonics),
     )
 
 
@@ -207,9 +218,16 @@ def sampled_loop_radius(discrete: DiscreteResonant) -> float:
     p_den = np.array([1.0, -(1.0 + e), e])
     dens = [np.array([1.0, s.a1, s.a2]) for s in discrete.sections]
     nums = [np.array([s.b0, s.b1, s.b2]) for s in discrete.sections]
-    c_den = np.convolve(np.convolve(dens[0], dens[1]), dens[2])
-    c_num = sum(np.convolve(np.convolve(nums[i], dens[(i + 1) % 3]), dens[(i + 2) % 3])
-                for i in range(3))
+    c_den = np.array([1.0])
+    for den in dens:
+        c_den = np.convolve(c_den, den)
+    c_num = np.zeros(len(c_den))
+    for i, num in enumerate(nums):
+        term = num
+        for j, den in enumerate(dens):
+            if j != i:
+                term = np.convolve(term, den)
+        c_num = c_num + term
     char = np.convolve(c_den, p_den) + np.convolve(c_num, p_num)
     return float(np.max(np.abs(np.roots(np.trim_zeros(char, 'b')))))
 
