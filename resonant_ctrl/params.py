@@ -243,6 +243,7 @@ MOTOR_SIM = [MODE] + _joint_plant_specs() + ELLIPSE + ARM + [
               'never', 's', low=0.0, high=3600.0),
 ]
 
+
 @dataclass(frozen=True)
 class StringListSpec(ParamSpec):
     """A parameter holding a list of strings (``ParamSpec`` lists hold numbers)."""
@@ -290,9 +291,9 @@ MCAP_LOGGER = [
               low=0, read_only=True),
     ParamSpec('max_bag_duration', 0.0, 'split to a new .mcap file after this much log time; '
               '0 = never', 's', low=0.0, high=1e6, read_only=True),
-    ParamSpec('run_config', '', "YAML params file of the run: stored in the bag with the "
-              "package version and the controller's design figures (Ms, Mp, Mn per joint); "
-              "'' = none", read_only=True),
+    ParamSpec('run_config', '', 'YAML params file of the run: stored in the bag with the '
+              'package version and the design figures of the controller (Ms, Mp, Mn per '
+              'joint); empty = none', read_only=True),
     ParamSpec('diagnostics_period', 1.0, 'period of the /diagnostics counts', 's', low=0.01,
               high=60.0, read_only=True),
 ]

@@ -29,7 +29,8 @@ def test_json_has_the_documented_fields():
     assert poles[-1] == pytest.approx(math.sqrt(1.677), rel=1e-12)
     assert 1.355 < data['Ms'] < 1.365 and 1.47 <= data['Mp'] <= 1.48
     pf = data['partial_fractions']
-    assert set(pf) == {'integrator', 'lag', 'resonant'}
+    assert set(pf) == {'integrator', 'lag', 'resonant', 'harmonics'}
+    assert pf['harmonics'] == []
     assert pf['resonant']['den'] == [1.0, 0.0, pytest.approx(1.677)]
     assert data['discrete']['method'] == 'tustin_prewarp' and data['discrete']['ts'] == 0.001
     unit = [abs(complex(*p)) for p in data['discrete']['poles']]

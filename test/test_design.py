@@ -152,6 +152,7 @@ def test_any_plant_lambda_omega0_satisfies_the_conditions(k, t, factor, w0):
     design = design_resonant(MotorPlant(k, t), lam, w0)
     assert abs(one_minus_t(design, 1j * w0)) < 1e-9
     s = 1j * np.logspace(-2, 2, 50) / max(t, lam)
+    s = s[np.abs(np.abs(s) - w0) > 1e-3 * w0]  # not on the resonant poles themselves
     g = k / (s * (t * s + 1))
     loop = design.frequency_response(s) * g
     target = np.polyval(design.etas.numerator(), s) / np.polyval(target_denominator(t, lam), s)

@@ -1,7 +1,7 @@
 """
 The real node graph, as separate processes started by ``resonant-ctrl run``.
 
-One 3-loop lockstep run with recording is shared by several checks: the per-loop error pattern
+One 5-loop lockstep run with recording is shared by several checks: the per-loop error pattern
 of the paper's Table 1, nothing lost, and bit-for-bit agreement with the pure-Python closed-loop
 simulation of the same configuration (the oracle). A second run checks determinism.
 """
@@ -20,34 +20,37 @@ PAPER_LOOP2_MM = 0.013606
 pytestmark = pytest.mark.graph
 
 
+LOOPS = 5
+
+
 @pytest.fixture(scope='module')
-def three_loops(tmp_path_factory):
-    bag = tmp_path_factory.mktemp('graph') / 'three_loops'
-    result = resonant_ctrl('run', '--mode', 'lockstep', '--loops', 3, '--bag', bag,
+def five_loops(tmp_path_factory):
+    bag = tmp_path_factory.mktemp('graph') / 'five_loops'
+    result = resonant_ctrl('run', '--mode', 'lockstep', '--loops', LOOPS, '--bag', bag,
                            '--no-analysis')
     return bag, result
 
 
 def oracle(steps):
     """Simulate the default config in one process with the same libraries."""
-    run, period = simulate_config(ROOT / 'config' / 'tracking.yaml', 3)
+    run, period = simulate_config(ROOT / 'config' / 'tracking.yaml', LOOPS)
     assert len(run.time) >= steps
     return run, period
 
 
-def test_table1_pattern_in_the_graph(three_loops):
-    bag, _ = three_loops
+def test_table1_pattern_in_the_graph(five_loops):
+    bag, _ = five_loops
     table = analyze(bag).table
     errors = [loop.max_error_mm for loop in table.loops]
-    assert len(errors) == 3
+    assert len(errors) == LOOPS
     assert errors[0] > errors[1]
     assert f'{errors[1]:.3g}' == f'{errors[2]:.3g}'
     assert errors[1] <= PAPER_LOOP2_MM
     assert errors[2] <= PAPER_LOOP2_MM
 
 
-def test_nothing_lost_every_step_recorded_once(three_loops):
-    bag, result = three_loops
+def test_nothing_lost_every_step_recorded_once(five_loops):
+    bag, result = five_loops
     reader = BagReader(bag)
     steps = int(result.stdout.split(' steps, sim_time=')[0].rsplit('finished: ', 1)[1])
     for topic in ('/joint_states', '/motor_commands', '/joint_setpoints', '/tip/reference',
@@ -59,8 +62,8 @@ def test_nothing_lost_every_step_recorded_once(three_loops):
     assert np.all(np.diff(series['/joint_states'].stamp_ns) == 1_000_000)
 
 
-def test_graph_equals_the_closed_loop_oracle(three_loops):
-    bag, _ = three_loops
+def test_graph_equals_the_closed_loop_oracle(five_loops):
+    bag, _ = five_loops
     series = BagReader(bag).series(['/joint_states', '/motor_commands', '/joint_setpoints'])
     states = series['/joint_states'].values['position']
     run, _ = oracle(len(states))
@@ -108,3 +111,73 @@ def test_realtime_mode_runs_and_reports_statistics(tmp_path):
     assert controller, 'the controller publishes its statistics on /diagnostics'
     keys = {kv.key for kv in controller[-1].values}
     assert {'cycles', 'compute_mean_us', 'period_max_us', 'late', 'missed'} <= keys
+
+
+def test_analyze_gives_the_table_of_the_live_loop(five_loops):
+    bag, _ = five_loops
+    table = analyze(bag).table
+    run, period = oracle(0)
+    expected = [e * 1e3 for e in run.max_error_per_loop(period)]
+    assert [loop.max_error_mm for loop in table.loops] == pytest.approx(expected, rel=1e-9)
+
+
+def test_bag_reads_back_with_rosbags_and_mcap_ros2(five_loops):
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    bag, _ = five_loops
+    ours = BagReader(bag)
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        types = {c.topic: c.msgtype for c in reader.connections}
+        first = {}
+        for connection, _, raw in reader.messages():
+            if connection.topic not in first:
+                first[connection.topic] = reader.deserialize(raw, connection.msgtype)
+    assert counts == {name: info.count for name, info in ours.topics.items()}
+    assert types == {name: info.type_name for name, info in ours.topics.items()}
+    decoded = {}
+    for mcap_file in sorted(bag.glob('*.mcap')):
+        for item in read_ros2_messages(str(mcap_file)):
+            decoded.setdefault(item.channel.topic, item.ros_msg)
+    assert set(decoded) == set(counts)
+    state_a, state_b = first['/joint_states'], decoded['/joint_states']
+    assert list(state_a.position) == list(state_b.position)
+    assert list(state_a.name) == list(state_b.name) == ['joint1', 'joint2', 'joint3']
+    assert first['/tip/reference'].point.x == decoded['/tip/reference'].point.x
+    assert first['/trajectory/omega0'].data == pytest.approx(1.297046785, rel=1e-9)
+
+
+def test_sigkill_of_the_logger_leaves_a_readable_bag(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from graphutil import domain_id, ros_env, stop, wait_for_line
+    bag = tmp_path / 'killed'
+    domain = domain_id()
+    run = subprocess.Popen(
+        [sys.executable, '-m', 'resonant_ctrl.cli.main', 'run', '--loops', '0', '--bag', str(bag),
+         '--domain-id', str(domain)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True, cwd=ROOT, env=ros_env(domain), start_new_session=True)
+    try:
+        wait_for_line(run, 'graph ready', timeout=60)
+        time.sleep(6.0)
+        children = subprocess.run(['pgrep', '-P', str(run.pid)], capture_output=True,
+                                  text=True).stdout.split()
+        loggers = [pid for pid in children
+                   if b'mcap_logger' in Path(f'/proc/{pid}/cmdline').read_bytes()]
+        assert len(loggers) == 1, children
+        os.kill(int(loggers[0]), signal.SIGKILL)
+        lines = wait_for_line(run, 'FAILED: mcap_logger', timeout=30)
+        assert lines
+    finally:
+        code = stop(run, signal.SIGINT, timeout=60)
+    assert code != 0
+    reader = BagReader(bag)
+    assert reader.truncated
+    assert reader.topics['/joint_states'].count > 1000
+    result = resonant_ctrl('analyze', bag, '--no-plots', check=False)
+    assert result.returncode == 0, result.stderr
+    assert 'truncated' in (result.stderr + result.stdout).lower()
