@@ -1,0 +1,339 @@
+"""
+``resonant-ctrl replay BAG``: republish recorded topics with their recorded timing.
+
+The messages go out as the serialized bytes stored in the bag (``publisher.publish(bytes)``:
+nothing is decoded), in log-time order, each at ``start + (log_time - first log time) / rate``
+of wall time, with the QoS recorded for its topic (reliable and transient local when every
+recorded publisher was). ``--clock`` publishes ``/clock`` from the recording's log times (the
+recorded ``/clock`` topic is then left out).
+
+Exit status: 0 done (or interrupted), 2 for a path that is not a bag, unknown topics (named)
+or a message type that is not installed, 1 for other failures. Runnable on its own:
+``python -m resonant_ctrl.cli.replay BAG``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+import time
+from typing import Any, Iterable
+import warnings
+
+from resonant_ctrl.bag.qos import DURABILITY, QosProfileData, RELIABILITY
+from resonant_ctrl.bag.reader import BagReader, BagReadError
+
+#: Default publisher history depth when the bag does not know the recorded one.
+DEFAULT_DEPTH = 1000
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not value > 0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'must be > 0 and finite, got {text}')
+    return value
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not value >= 0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'must be >= 0 and finite, got {text}')
+    return value
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """
+    Add the ``replay`` subcommand to an argparse subparsers object.
+
+    Parameters
+    ----------
+    subparsers
+        The result of ``ArgumentParser.add_subparsers()``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The subcommand's parser (its default ``handler`` is :func:`run`).
+
+    """
+    parser = subparsers.add_parser(
+        'replay', help='republish the topics of a recorded bag with their recorded timing',
+        description='Republish the recorded topics of a rosbag2 MCAP bag (directory or .mcap '
+                    'file) as raw serialized messages, in log-time order, with the recorded '
+                    'timing and QoS.')
+    _configure(parser)
+    return parser
+
+
+def _configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('bag', type=Path, help='bag directory or .mcap file')
+    parser.add_argument('--rate', type=_positive, default=1.0, metavar='R',
+                        help='playback speed factor (2 = twice as fast; default 1)')
+    parser.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
+                        help='replay only these topics (default: all)')
+    parser.add_argument('--loop', action='store_true',
+                        help='start again at the beginning after the last message')
+    parser.add_argument('--clock', type=_positive, nargs='?', const=100.0, default=None,
+                        metavar='HZ', help='publish /clock (rosgraph_msgs/Clock) with the '
+                        'recording time, HZ times per second of wall time (default 100); the '
+                        'recorded /clock topic is then not replayed')
+    parser.add_argument('--delay', type=_non_negative, default=0.5, metavar='S',
+                        help='wait this long after creating the publishers, for discovery '
+                        '(default 0.5 s)')
+    parser.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
+                        help='before the first message, wait until every replayed topic has '
+                        'at least N subscribers (default 0: do not wait)')
+    parser.add_argument('--wait-timeout', type=_positive, default=30.0, metavar='S',
+                        help='give up waiting for subscribers after S seconds (default 30)')
+    parser.add_argument('--queue-depth', type=int, default=DEFAULT_DEPTH, metavar='N',
+                        help='publisher history depth where the bag does not record one '
+                        f'(default {DEFAULT_DEPTH})')
+    parser.add_argument('--quiet', action='store_true', help='print only errors')
+    parser.set_defaults(handler=run)
+
+
+def _error(text: str) -> int:
+    print(f'resonant-ctrl replay: error: {text}', file=sys.stderr)
+    return 2
+
+
+def publisher_qos(profiles: Iterable[QosProfileData], default_depth: int) -> dict[str, Any]:
+    """
+    Choose the publisher QoS of a replayed topic from its recorded offered profiles.
+
+    Parameters
+    ----------
+    profiles
+        The offered profiles stored for the topic (one per recorded publisher).
+    default_depth
+        History depth when no profile records one (discovery reports depth 0).
+
+    Returns
+    -------
+    dict[str, Any]
+        ``reliable`` and ``transient_local`` (True when every recorded publisher was, and for
+        no profile: reliable, volatile) and ``depth``.
+
+    """
+    profiles = list(profiles)
+    reliable = all(p.reliability != RELIABILITY['best_effort'] for p in profiles)
+    transient = bool(profiles) and all(
+        p.durability == DURABILITY['transient_local'] for p in profiles)
+    depth = max((p.depth for p in profiles), default=0) or default_depth
+    return {'reliable': reliable, 'transient_local': transient, 'depth': depth}
+
+
+class _Player:
+    """The rclpy side of a replay: one node, a raw publisher per topic, the clock."""
+
+    def __init__(self, topics: dict[str, Any], args: argparse.Namespace) -> None:
+        import rclpy
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from resonant_ctrl.nodes.mcap_logger import message_class
+
+        self.rclpy = rclpy
+        classes = {}
+        for name, info in topics.items():
+            try:
+                classes[name] = message_class(info.type_name)
+            except ValueError as err:
+                raise LookupError(f'cannot replay {name}: {err}') from None
+        rclpy.init(args=[])
+        self.node = rclpy.create_node('replay', start_parameter_services=False)
+        self.publishers = {}
+        for name, info in topics.items():
+            choice = publisher_qos(info.qos, args.queue_depth)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=choice['depth'],
+                reliability=(ReliabilityPolicy.RELIABLE if choice['reliable']
+                             else ReliabilityPolicy.BEST_EFFORT),
+                durability=(DurabilityPolicy.TRANSIENT_LOCAL if choice['transient_local']
+                            else DurabilityPolicy.VOLATILE))
+            self.publishers[name] = self.node.create_publisher(classes[name], name, qos)
+        self.clock_publisher = None
+        if args.clock is not None:
+            from rosgraph_msgs.msg import Clock
+            self.clock_type = Clock
+            self.clock_publisher = self.node.create_publisher(
+                Clock, '/clock', QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                                            reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.VOLATILE))
+
+    def ok(self) -> bool:
+        return self.rclpy.ok()
+
+    def wait_for_subscribers(self, count: int, timeout: float) -> list[str]:
+        """Wait until every publisher has ``count`` subscribers; return the topics short."""
+        deadline = time.monotonic() + timeout
+        while True:
+            short = [name for name, pub in self.publishers.items()
+                     if pub.get_subscription_count() < count]
+            if not short or time.monotonic() >= deadline or not self.ok():
+                return short
+            time.sleep(0.02)
+
+    def publish_clock(self, nanoseconds: int) -> None:
+        msg = self.clock_type()
+        msg.clock.sec, msg.clock.nanosec = divmod(nanoseconds, 1_000_000_000)
+        self.clock_publisher.publish(msg)
+
+    def close(self) -> None:
+        try:
+            self.node.destroy_node()
+        finally:
+            self.rclpy.try_shutdown()
+
+
+def _replay_once(reader: BagReader, player: _Player, names: list[str], rate: float,
+                 clock_hz: float | None) -> tuple[int, bool]:
+    """Publish one pass of the bag; return (messages published, interrupted)."""
+    publishers = player.publishers
+    clock_period = 1.0 / clock_hz if clock_hz else 0.0
+    first_log = None
+    wall0 = 0.0
+    next_clock = 0.0
+    count = 0
+    sleep, now = time.sleep, time.monotonic
+    for message in reader.messages(names, log_time_order=True):
+        if first_log is None:
+            first_log = message.log_time
+            wall0 = now()
+            if clock_hz:
+                player.publish_clock(first_log)
+                next_clock = wall0 + clock_period
+        target = wall0 + (message.log_time - first_log) * 1e-9 / rate
+        while True:
+            current = now()
+            if clock_hz and next_clock <= current and next_clock <= target:
+                # The recording time at this wall time, never past the next message.
+                bag_ns = first_log + int((current - wall0) * rate * 1e9)
+                player.publish_clock(min(bag_ns, message.log_time))
+                next_clock += clock_period
+                if next_clock <= current:  # fell behind: no burst of clocks
+                    next_clock = current + clock_period
+                continue
+            if target <= current:
+                break
+            wake = min(target, next_clock) if clock_hz else target
+            sleep(min(wake - current, 0.1))
+            if not player.ok():
+                return count, True
+        data = message.data
+        publishers[message.topic].publish(data if isinstance(data, bytes) else bytes(data))
+        count += 1
+    if clock_hz and first_log is not None:
+        player.publish_clock(reader.end_ns)
+    return count, not player.ok()
+
+
+def run(args: argparse.Namespace) -> int:
+    """
+    Run ``replay`` with parsed arguments.
+
+    Parameters
+    ----------
+    args
+        ``bag``, ``rate``, ``topics``, ``loop``, ``clock``, ``delay``,
+        ``wait_for_subscribers``, ``wait_timeout``, ``queue_depth``, ``quiet``.
+
+    Returns
+    -------
+    int
+        Exit status: 0 done or interrupted, 2 not a bag / unknown topics / type not
+        installed / subscribers missing, 1 other errors.
+
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        try:
+            reader = BagReader(args.bag)
+        except BagReadError as err:
+            return _error(str(err))
+    for warning in caught:
+        print(f'resonant-ctrl replay: warning: {warning.message}', file=sys.stderr)
+    if args.topics is not None:
+        unknown = sorted(set(args.topics) - set(reader.topics))
+        if unknown:
+            return _error(f'bag {args.bag} has no topic(s) {", ".join(unknown)} (it has: '
+                          f'{", ".join(sorted(reader.topics)) or "no topics"})')
+        names = list(dict.fromkeys(args.topics))
+    else:
+        names = sorted(reader.topics)
+    if args.clock is not None and '/clock' in names:
+        names.remove('/clock')
+        if not args.quiet:
+            print('replay: --clock given: the recorded /clock is not replayed', file=sys.stderr)
+    if args.queue_depth < 1:
+        return _error(f'--queue-depth must be >= 1, got {args.queue_depth}')
+    if not names:
+        return _error(f'nothing to replay from {args.bag}')
+    try:
+        player = _Player({name: reader.topics[name] for name in names}, args)
+    except LookupError as err:
+        return _error(str(err))
+    total = 0
+    started = time.monotonic()
+    try:
+        if args.delay:
+            time.sleep(args.delay)
+        if args.wait_for_subscribers > 0:
+            short = player.wait_for_subscribers(args.wait_for_subscribers, args.wait_timeout)
+            if short:
+                if not player.ok():
+                    return 0
+                return _error(f'no {args.wait_for_subscribers} subscriber(s) after '
+                              f'{args.wait_timeout:g} s on {", ".join(short)}')
+        if not args.quiet:
+            span = (reader.end_ns - reader.start_ns) * 1e-9
+            print(f'replay: {args.bag}: {sum(reader.topics[n].count for n in names)} messages '
+                  f'on {len(names)} topic(s), {span:.3f} s at rate {args.rate:g}'
+                  f'{" (looping)" if args.loop else ""}', file=sys.stderr)
+        while True:
+            count, interrupted = _replay_once(reader, player, names, args.rate, args.clock)
+            total += count
+            if interrupted or not args.loop or count == 0:
+                break
+    except KeyboardInterrupt:
+        pass
+    except BagReadError as err:
+        print(f'resonant-ctrl replay: error: {err}', file=sys.stderr)
+        return 1
+    finally:
+        player.close()
+    if not args.quiet:
+        print(f'replay: published {total} messages in {time.monotonic() - started:.3f} s',
+              file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """
+    Run ``replay`` as a program of its own.
+
+    Parameters
+    ----------
+    argv
+        Arguments without the program name; ``sys.argv[1:]`` by default.
+
+    Returns
+    -------
+    int
+        Exit status.
+
+    """
+    parser = argparse.ArgumentParser(
+        prog='resonant-ctrl replay',
+        description='Republish the topics of a recorded bag with their recorded timing.')
+    _configure(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,333 @@
+"""
+Helpers for tests with real ROS 2 processes: an own domain id, start, wait for output, stop.
+
+Each test leases a ``ROS_DOMAIN_ID`` between 100 and 140 with an exclusive lock file (so that
+parallel test runs on this machine never share one) and starts its processes with it, with
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. The processes write their output to files (no pipe
+that could fill up).
+
+Run as a script, this file is also the test's publisher and listener::
+
+    python test/rosutil.py publish --count 2000 --rate 1000 --wait-logger
+    python test/rosutil.py listen --topics /a /b --expect 1001 --out received.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+from contextlib import contextmanager
+import fcntl
+import itertools
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Iterator
+
+from geometry_msgs.msg import PointStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+ROOT = Path(__file__).resolve().parents[1]
+PYTHON = sys.executable
+DOMAIN_LOW, DOMAIN_HIGH = 100, 140
+#: ω0 of the paper's ellipse (0.2 m x 0.1 m at 0.2 m/s) [rad/s].
+OMEGA0 = 1.2970467848202847
+JOINTS = ['joint1', 'joint2', 'joint3']
+#: Topics and types the ``publish`` script sends (the stream topics, then the latched one).
+STREAM_TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState',
+                 '/tip/reference': 'geometry_msgs/msg/PointStamped',
+                 '/tip/actual': 'geometry_msgs/msg/PointStamped'}
+LATCHED_TOPIC = '/trajectory/omega0'
+
+_lease_counter = itertools.count()
+
+
+@contextmanager
+def ros_domain() -> Iterator[int]:
+    """Lease a free ``ROS_DOMAIN_ID`` in 100..140 for the duration of the block."""
+    span = DOMAIN_HIGH - DOMAIN_LOW + 1
+    start = (os.getpid() * 7 + next(_lease_counter) * 13) % span
+    for i in range(span):
+        domain = DOMAIN_LOW + (start + i) % span
+        handle = open(Path(tempfile.gettempdir()) / f'resonant_ctrl_ros_domain_{domain}.lock',
+                      'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        try:
+            yield domain
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    raise RuntimeError(f'no free ROS domain id in {DOMAIN_LOW}..{DOMAIN_HIGH}')
+
+
+def ros_env(domain: int) -> dict[str, str]:
+    """Return the environment of a ROS process on ``domain``."""
+    env = dict(os.environ)
+    ament = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    if sys.prefix not in ament:
+        ament.insert(0, sys.prefix)
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(ament)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env['PYTHONUNBUFFERED'] = '1'
+    env.pop('ROS_STATIC_PEERS', None)
+    return env
+
+
+class Process:
+    """A started process with its output in ``<log_dir>/<name>.log``."""
+
+    def __init__(self, args: list[str], domain: int, log_dir: Path, name: str,
+                 cwd: Path | None = None) -> None:
+        """Start ``args`` on ``domain``; stdout and stderr go to the log file."""
+        self.name = name
+        self.log = Path(log_dir) / f'{name}.log'
+        self._out = open(self.log, 'wb')
+        self.popen = subprocess.Popen(args, env=ros_env(domain), stdout=self._out,
+                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                      cwd=str(cwd or ROOT), start_new_session=True)
+
+    def output(self) -> str:
+        """Return everything the process printed so far."""
+        return self.log.read_text(encoding='utf-8', errors='replace')
+
+    def wait_for(self, text: str, timeout: float) -> bool:
+        """Wait until ``text`` appears in the output; False on timeout or exit without it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return True
+            if self.popen.poll() is not None:
+                return text in self.output()
+            time.sleep(0.05)
+        return False
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the exit; kill and raise on timeout."""
+        try:
+            return self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            raise AssertionError(f'{self.name} did not exit within {timeout} s:\n'
+                                 f'{self.output()}') from None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+        """Send ``sig`` and wait for the exit code."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+        return self.wait(timeout)
+
+    def kill(self) -> None:
+        """Kill the process (SIGKILL) if it still runs, and reap it."""
+        if self.popen.poll() is None:
+            self.popen.kill()
+        self.popen.wait()
+        self._out.close()
+
+
+@contextmanager
+def processes() -> Iterator[list[Process]]:
+    """Collect processes in a list; kill whichever still run when the block ends."""
+    started: list[Process] = []
+    try:
+        yield started
+    finally:
+        for proc in started:
+            proc.kill()
+
+
+def python(*args: str) -> list[str]:
+    """Return the command line of this interpreter with ``args``."""
+    return [PYTHON, *args]
+
+
+# ------------------------------------------------------------------------------------------
+# the messages the publisher sends (also what the tests expect)
+
+def joint_state(k: int) -> JointState:
+    """Return the k-th JointState of the publisher (stamp k ms)."""
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+    msg.name = list(JOINTS)
+    msg.position = [k * 1e-3, 0.5 - k * 1e-4, 0.25 + k * 1e-5]
+    msg.velocity = [1e-3, -1e-4, 1e-5]
+    return msg
+
+
+def tip_point(k: int, actual: bool) -> PointStamped:
+    """Return the k-th reference (``actual=False``) or actual tip point (stamp k ms)."""
+    msg = PointStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+    msg.header.frame_id = 'base_link'
+    offset = 1e-5 if actual else 0.0
+    msg.point.x, msg.point.y, msg.point.z = 0.2 + k * 1e-4 + offset, 0.5 - k * 1e-4, 0.2
+    return msg
+
+
+def _stream_message(topic: str, k: int):
+    if topic.startswith('/tip/'):
+        return tip_point(k, actual=topic == '/tip/actual')
+    return joint_state(k)  # /joint_states, and any other topic (benchmarks)
+
+
+# ------------------------------------------------------------------------------------------
+# scripts
+
+def _publish(args: argparse.Namespace) -> int:
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+    from resonant_ctrl.nodes.common import DIAGNOSTICS_QOS, LATCHED_QOS, STREAM_QOS
+
+    rclpy.init(args=[])
+    node = rclpy.create_node('test_publisher')
+    topics = args.topics or list(STREAM_TOPICS)
+    types = {t: PointStamped if t.startswith('/tip/') else JointState for t in topics}
+    latched = node.create_publisher(Float64, LATCHED_TOPIC, LATCHED_QOS)
+    latched.publish(Float64(data=OMEGA0))
+    publishers = [(t, node.create_publisher(types[t], t, STREAM_QOS)) for t in topics]
+    counts: dict[str, int] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            for value in status.values:
+                if value.key == 'received' and ': /' in status.name:
+                    counts[status.name.split(': ', 1)[1]] = int(value.value)
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, DIAGNOSTICS_QOS)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    deadline = time.monotonic() + args.timeout
+    while any(p.get_subscription_count() < args.subscribers for _, p in publishers):
+        if time.monotonic() > deadline:
+            print('SUBSCRIBER_TIMEOUT', flush=True)
+            return 1
+        executor.spin_once(timeout_sec=0.02)
+    print('MATCHED', flush=True)
+    period = 1.0 / args.rate
+    start = time.perf_counter()
+    messages = [[_stream_message(t, k) for t, _ in publishers] for k in range(args.count)]
+    for k in range(args.count):
+        target = start + k * period
+        while True:
+            remaining = target - time.perf_counter()
+            if remaining <= 0:
+                break
+            if remaining > 0.0004:
+                time.sleep(remaining - 0.0003)
+        for (_, publisher), msg in zip(publishers, messages[k]):
+            publisher.publish(msg)
+        if (k + 1) % 100 == 0:
+            print(f'PUBLISHED {k + 1}', flush=True)
+    for _, publisher in publishers:
+        publisher.wait_for_all_acked(Duration(seconds=5))
+    print(f'DONE {args.count} in {time.perf_counter() - start:.3f} s', flush=True)
+    if args.wait_logger:
+        expected = {t: args.count for t in topics}
+        expected[LATCHED_TOPIC] = 1
+        deadline = time.monotonic() + args.timeout
+        while any(counts.get(t, 0) < n for t, n in expected.items()):
+            if time.monotonic() > deadline:
+                print(f'LOGGER_TIMEOUT {counts}', flush=True)
+                return 1
+            executor.spin_once(timeout_sec=0.05)
+        print(f'LOGGER_HAS_ALL {json.dumps(counts, sort_keys=True)}', flush=True)
+    if args.linger:
+        time.sleep(args.linger)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def _listen(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from resonant_ctrl.nodes.mcap_logger import message_class
+
+    rclpy.init(args=[])
+    node = rclpy.create_node('test_listener')
+    received: list[tuple[str, int, bytes]] = []
+    for spec in args.topics:
+        topic, type_name, durability = spec.split(':')
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=(DurabilityPolicy.TRANSIENT_LOCAL if durability == 'tl'
+                                     else DurabilityPolicy.VOLATILE))
+
+        def callback(data: bytes, info: dict, topic: str = topic) -> None:
+            received.append((topic, info['source_timestamp'], data))
+
+        node.create_subscription(message_class(type_name), topic, callback, qos, raw=True)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    print('READY', flush=True)
+    topics = [spec.split(':')[0] for spec in args.topics]
+    publishers: dict[str, list[int]] = {}
+
+    def note_publishers() -> None:
+        # The publishers' offered durability, while they exist (when data came in).
+        for topic in topics:
+            if topic not in publishers and any(r[0] == topic for r in received[-50:]):
+                infos = node.get_publishers_info_by_topic(topic)
+                if infos:
+                    publishers[topic] = [int(i.qos_profile.durability.value) for i in infos]
+
+    deadline = time.monotonic() + args.timeout
+    while len(received) < args.expect and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        if len(publishers) < len(topics):
+            note_publishers()
+    end = time.monotonic() + args.settle
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    with open(args.out, 'w', encoding='utf-8') as out:
+        out.write(json.dumps({'publisher_durability': publishers}) + '\n')
+        for topic, source, data in received:
+            out.write(json.dumps({'topic': topic, 'source_ns': source,
+                                  'data': data.hex()}) + '\n')
+    print(f'RECEIVED {len(received)}', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``publish`` or ``listen`` script."""
+    parser = argparse.ArgumentParser(prog='rosutil.py')
+    commands = parser.add_subparsers(dest='command', required=True)
+    pub = commands.add_parser('publish', help='publish the stream topics and the latched ω0')
+    pub.add_argument('--count', type=int, default=2000)
+    pub.add_argument('--rate', type=float, default=1000.0)
+    pub.add_argument('--topics', nargs='*', default=None)
+    pub.add_argument('--subscribers', type=int, default=1)
+    pub.add_argument('--wait-logger', action='store_true',
+                     help='after publishing, wait until /diagnostics of mcap_logger reports '
+                          'every message received')
+    pub.add_argument('--timeout', type=float, default=20.0)
+    pub.add_argument('--linger', type=float, default=0.0)
+    pub.set_defaults(run=_publish)
+    sub = commands.add_parser('listen', help='record raw messages with source timestamps')
+    sub.add_argument('--topics', nargs='+', required=True, metavar='TOPIC:TYPE:tl|vol')
+    sub.add_argument('--expect', type=int, required=True)
+    sub.add_argument('--out', required=True)
+    sub.add_argument('--timeout', type=float, default=20.0)
+    sub.add_argument('--settle', type=float, default=0.3)
+    sub.set_defaults(run=_listen)
+    args = parser.parse_args(argv)
+    return args.run(args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
