@@ -37,10 +37,12 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py
 
+# Benchmarks (not part of `make test`): bench/results/*.json and the table in
+# docs/performance.md; about 7 minutes on 2 cores. `make bench SOAK=600` adds a 600 s soak.
+SOAK ?= 0
+
 bench: $(STAMP)
-	$(PY) bench/controller_step.py
-	$(PY) bench/discretisation.py
-	$(PY) bench/antiwindup.py
+	$(PY) bench/run_all.py --soak $(SOAK)
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache out

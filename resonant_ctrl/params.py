@@ -275,7 +275,7 @@ MCAP_LOGGER = [
               read_only=True),
     ParamSpec('discovery_period', 0.5, 'how often the graph is searched for new topics and '
               'publishers', 's', low=0.01, high=60.0, read_only=True),
-    ParamSpec('queue_depth', 1000, 'subscription history depth per topic (keep last): how '
+    ParamSpec('queue_depth', 10000, 'subscription history depth per topic (keep last): how '
               'far the recorder may lag before a reliable publisher overwrites', low=1,
               high=100000, read_only=True),
     ParamSpec('compression', 'zstd', 'MCAP chunk compression', choices=('zstd', 'lz4', 'none'),

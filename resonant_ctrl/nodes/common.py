@@ -14,11 +14,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from resonant_ctrl.params import ParamSpec, spec_table
 
-#: The 1 kHz streams: reliable, deep enough that a subscriber lagging a few hundred
-#: milliseconds behind loses nothing, and transient-local so that a subscriber whose match
-#: completes after the first message (discovery races at start-up) still receives it: in
+#: The 1 kHz streams: reliable, deep enough that a subscriber lagging up to 10 s behind (the
+#: recorder on a loaded machine) loses nothing, and transient-local so that a subscriber whose
+#: match completes after the first message (discovery races at start-up) still receives it: in
 #: lockstep a single lost message would stall the graph.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Latched values (the trajectory's fundamental): late joiners get the last one.
