@@ -48,6 +48,10 @@ def _non_negative(text: str) -> float:
     return value
 
 
+#: Pause after the subscribers are matched, for the subscriber side of each match [s].
+_MATCH_SETTLE_S = 0.3
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """
     Add the ``replay`` subcommand to an argparse subparsers object.
@@ -290,6 +294,9 @@ def run(args: argparse.Namespace) -> int:
                     return 0
                 return _error(f'no {args.wait_for_subscribers} subscriber(s) after '
                               f'{args.wait_timeout:g} s on {", ".join(short)}')
+            # The publisher sees the match before the subscriber does: give the other side a
+            # moment, or the first messages on a volatile topic can still be missed.
+            time.sleep(_MATCH_SETTLE_S)
         if not args.quiet:
             span = (reader.end_ns - reader.start_ns) * 1e-9
             print(f'replay: {args.bag}: {sum(reader.topics[n].count for n in names)} messages '
