@@ -214,6 +214,10 @@ def _publish(args: argparse.Namespace) -> int:
             print('SUBSCRIBER_TIMEOUT', flush=True)
             return 1
         executor.spin_once(timeout_sec=0.02)
+    # The publisher sees the match before the subscriber does: let the other side complete it.
+    settle = time.monotonic() + 0.5
+    while time.monotonic() < settle:
+        executor.spin_once(timeout_sec=0.02)
     print('MATCHED', flush=True)
     period = 1.0 / args.rate
     start = time.perf_counter()
