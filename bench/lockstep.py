@@ -86,8 +86,8 @@ def main(argv: list[str] | None = None) -> int:
                           note='whole graph cores / RTF: the work per step, less noisy than RTF'))
     figures.append(figure('CPU used by other processes meanwhile (noise)',
                           graph['sampler'].other_cpu(*window), 'cores', floor.get('other_cores'),
-                          note='whole machine busy time (/proc/stat) minus the graph; floor: '
-                               'the same during the ping-pong'))
+                          note='every process on the machine (/proc/*/stat) minus the graph; '
+                               'floor: the same during the ping-pong'))
     if bag_bytes is not None:
         figures.append(figure('bag size', bag_bytes / 2 ** 20, 'MiB',
                               note=f'{args.loops} loops, default compression (zstd)'))

@@ -146,8 +146,8 @@ def cpu_figures(graph: dict[str, Any], window: tuple[float, float],
     figures.append(figure(
         'CPU used by other processes meanwhile (noise)', graph['sampler'].other_cpu(
             begin, end - 0.5), 'cores', floor_other,
-        note='whole machine busy time (/proc/stat) minus the graph: other users and this '
-             'driver; floor: the same during the ping-pong'))
+        note='every process on the machine (/proc/*/stat) minus the graph: other users and '
+             'this driver; floor: the same during the ping-pong'))
     return figures, shares
 
 

@@ -151,6 +151,19 @@ MODE = ParamSpec('mode', 'lockstep',
                  'wall-clock 1 kHz, latest command held', choices=MODES, read_only=True)
 FRAME = ParamSpec('frame_id', 'base_link', 'frame of the tip points', read_only=True)
 
+
+def _future_tolerance(what: str) -> ParamSpec:
+    return ParamSpec('future_tolerance', 0.1, f'a {what} stamped further than this ahead of '
+                     'both the last accepted stamp and the node clock is dropped (from the '
+                     'future); stamps older than the last accepted one are dropped (out of '
+                     'order)', 's', low=0.0, high=3600.0, read_only=True)
+
+
+def _diagnostics_period(what: str) -> ParamSpec:
+    return ParamSpec('diagnostics_period', 1.0, f'period of the /diagnostics {what}', 's',
+                     low=0.01, high=60.0, read_only=True)
+
+
 ELLIPSE = [
     ParamSpec('ellipse.semi_major', 0.2, 'semi-major axis a', 'm', low=0.0, high=5.0,
               exclusive_low=True),
@@ -190,9 +203,17 @@ TRAJECTORY = [MODE, FRAME] + ELLIPSE + [
     ParamSpec('lookahead_steps', 50, 'lockstep: publish the reference this many steps ahead '
               'of /clock, so that the controller never waits for it (the data are the same)',
               low=0, high=10000, read_only=True),
+    _diagnostics_period('counts (references published, /clock restarts and jumps)'),
 ]
 
-IK = [FRAME] + ARM
+IK = [MODE, FRAME] + ARM + [
+    ParamSpec('tip_actual_every', 10, 'publish /tip/actual (forward kinematics, for display) '
+              'for every N-th joint state; 1 = every state, 0 = never. The analysis computes '
+              'the actual tip from /joint_states, so this does not change Table 1',
+              low=0, high=100000),
+    _future_tolerance('reference or joint state'),
+    _diagnostics_period('counts (messages in and out, dropped by reason)'),
+]
 
 CONTROLLER = [MODE] + _joint_plant_specs() + [
     ParamSpec(f'{joint}.lambda', 10.0 * PAPER_T, f'{joint} tuning time constant λ '
@@ -211,6 +232,15 @@ CONTROLLER = [MODE] + _joint_plant_specs() + [
               choices=ANTI_WINDUP_MODES),
     ParamSpec('diagnostics_period', 1.0, 'period of the /diagnostics statistics', 's',
               low=0.01, high=60.0, read_only=True),
+    ParamSpec('stale_timeout', 0.2, 'realtime: an input (setpoints, joint states) whose last '
+              'good message is older than this (wall clock) is stale: the controller commands '
+              'the safe output, reports ERROR on /diagnostics, and resumes when fresh data '
+              'return', 's', low=0.005, high=60.0, read_only=True),
+    ParamSpec('stale_action', 'zero', 'realtime: the safe output while the setpoints are '
+              'stale: zero = zero voltage (the controller states are reset), hold = keep '
+              'regulating to the last good setpoint; stale joint states always give zero '
+              'voltage', choices=('zero', 'hold'), read_only=True),
+    _future_tolerance('setpoint or joint state'),
 ]
 
 MOTOR_SIM = [MODE] + _joint_plant_specs() + ELLIPSE + ARM + [
@@ -241,6 +271,12 @@ MOTOR_SIM = [MODE] + _joint_plant_specs() + ELLIPSE + ARM + [
               'wait for before step 0', low=0, high=100),
     ParamSpec('progress_period', 1.0, 'print a progress line every this much wall time; 0 = '
               'never', 's', low=0.0, high=3600.0),
+    ParamSpec('command_timeout', 0.2, 'realtime: apply zero voltage when no valid command has '
+              'arrived for this long (wall clock), like an amplifier watchdog, and report '
+              'ERROR until commands return; 0 = hold the last command forever', 's', low=0.0,
+              high=3600.0, read_only=True),
+    _future_tolerance('command'),
+    _diagnostics_period('counts (steps, late, stale and dropped commands)'),
 ]
 
 

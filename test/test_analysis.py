@@ -178,7 +178,7 @@ def test_cli_error_cases(tmp_path, capsys):
         writer.write('/clock', cdr(Clock(clock=stamp(1000))), 1000)
     assert main([str(clock_only)]) == 2
     err = capsys.readouterr().err
-    assert 'lacks the topic(s) /tip/actual, /tip/reference' in err and '/clock' in err
+    assert 'lacks the topic(s) /tip/reference' in err and '/clock' in err
 
     no_omega = tmp_path / 'no_omega'
     with BagWriter(no_omega) as writer:
@@ -211,3 +211,53 @@ def test_analysis_is_fast_enough(synthetic):
     assert messages > 90_000
     assert elapsed < 5.0, f'{messages} messages took {elapsed:.2f} s'
     assert math.isfinite(result.table.loops[0].rms_error_mm)
+
+
+def _joint_bag(path, arm, params_yaml: str | None):
+    """Write /tip/reference and /joint_states (no /tip/actual): 2 loops of a 0.2 s period."""
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    period, n = 0.2, 400
+    k = np.arange(n)
+    q = np.column_stack([0.3 * np.sin(2 * np.pi * k * 1e-3 / period) + 0.5,
+                         0.2 + 0.1 * np.cos(2 * np.pi * k * 1e-3 / period),
+                         np.full(n, -1.2)])
+    tips = arm.forward_many(q)
+    offset = np.where(k < n // 2, 2e-4, 1e-5)  # loop 1: 0.2 mm, loop 2: 0.01 mm
+    with BagWriter(path) as writer:
+        writer.add_topic('/tip/reference', 'geometry_msgs/msg/PointStamped')
+        writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        writer.add_topic('/trajectory/omega0', 'std_msgs/msg/Float64')
+        if params_yaml is not None:
+            writer.add_metadata('run_config', {'params_yaml': params_yaml})
+        writer.write('/trajectory/omega0', cdr(Float64(data=2 * math.pi / period)), 1)
+        for i in range(n):
+            t = int(k[i]) * 1_000_000
+            ref = PointStamped()
+            ref.header.stamp = stamp(t)
+            ref.point.x, ref.point.y, ref.point.z = (float(v) for v in tips[i])
+            ref.point.z += float(offset[i])
+            writer.write('/tip/reference', cdr(ref), t + 10)
+            state = JointState(name=['joint3', 'joint1', 'joint2'])  # by name, not by order
+            state.header.stamp = stamp(t)
+            state.position = [float(q[i, 2]), float(q[i, 0]), float(q[i, 1])]
+            writer.write('/joint_states', cdr(state), t + 20)
+
+
+def test_actual_tip_is_the_forward_kinematics_of_the_recorded_joint_states(tmp_path):
+    from resonant_ctrl.kinematics import ArmGeometry
+    arm = ArmGeometry(base_height=0.25, upper_arm=0.5, forearm=0.35)
+    params = ('ik:\n  ros__parameters:\n    arm.base_height: 0.25\n    arm.upper_arm: 0.5\n'
+              '    arm.forearm: 0.35\n')
+    _joint_bag(tmp_path / 'recorded', arm, params)
+    result = analyze(tmp_path / 'recorded')
+    assert result.table.actual_source == 'forward kinematics of /joint_states'
+    assert [round(lp.max_error_mm, 9) for lp in result.table.loops] == [0.2, 0.01]
+    assert not result.run.warnings
+
+    # Without a run configuration the default arm is assumed, and said so.
+    _joint_bag(tmp_path / 'bare', ArmGeometry(), None)
+    result = analyze(tmp_path / 'bare')
+    assert [round(lp.max_error_mm, 9) for lp in result.table.loops] == [0.2, 0.01]
+    assert any('default arm' in text for text in result.run.warnings)

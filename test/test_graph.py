@@ -53,9 +53,9 @@ def test_nothing_lost_every_step_recorded_once(five_loops):
     bag, result = five_loops
     reader = BagReader(bag)
     steps = int(result.stdout.split(' steps, sim_time=')[0].rsplit('finished: ', 1)[1])
-    for topic in ('/joint_states', '/motor_commands', '/joint_setpoints', '/tip/reference',
-                  '/tip/actual'):
+    for topic in ('/joint_states', '/motor_commands', '/joint_setpoints', '/tip/reference'):
         assert reader.topics[topic].count == steps, topic
+    assert reader.topics['/tip/actual'].count == -(-steps // 10)  # tip_actual_every = 10
     assert reader.topics['/clock'].count == -(-steps // 10)  # clock_every = 10
     series = reader.series(['/joint_states', '/motor_commands'])
     assert np.array_equal(series['/joint_states'].stamp_ns, series['/motor_commands'].stamp_ns)

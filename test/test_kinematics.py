@@ -245,3 +245,12 @@ def test_configuration_exactly_at_a_limit_round_trips():
     solution = GEOMETRY.inverse(GEOMETRY.forward(q))
     assert GEOMETRY.within_limits(solution)
     np.testing.assert_allclose(solution, q, rtol=0, atol=1e-12)
+
+
+def test_forward_many_equals_forward_row_by_row():
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-3.0, 3.0, size=(200, 3))
+    rows = np.array([GEOMETRY.forward(row) for row in q])
+    np.testing.assert_allclose(GEOMETRY.forward_many(q), rows, rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match=r'shape \(N, 3\), got \(3,\)'):
+        GEOMETRY.forward_many(q[0])

@@ -297,7 +297,8 @@ def render_markdown(analysis: Analysis, compare: Analysis | None = None) -> str:
              f'`{table.period_source}`)',
              f'- tip samples paired by stamp: {int(sum(lp.samples for lp in table.loops))}; '
              f'reference without actual: {table.unpaired_reference}, actual without reference: '
-             f'{table.unpaired_actual}']
+             f'{table.unpaired_actual}',
+             f'- actual tip: {table.actual_source or "–"}']
     if analysis.truncated:
         lines.append('- **the bag was not closed** (recording crashed or was killed): only its '
                      'complete chunks were read')

@@ -1,9 +1,12 @@
 """
 Per-loop tracking figures of a recorded run: the paper's Table 1 and more.
 
-The reference and actual tip positions are paired by header stamp (sim time), the run is cut
-into loops of one trajectory period starting at the first paired stamp, and each loop gets the
-maximum and RMS Cartesian tip error, the per-joint maximum error between ``/joint_setpoints`` and
+The actual tip is the forward kinematics of ``/joint_states`` with the arm the run was recorded
+with (its ``run_config`` metadata), at every state; ``/tip/actual`` (which the ik node publishes
+decimated, for display) is used when the bag has no run configuration. The reference and actual
+tip positions are paired by header stamp (sim time), the run is cut into loops of one
+trajectory period starting at the first paired stamp, and each loop gets the maximum and RMS
+Cartesian tip error, the per-joint maximum error between ``/joint_setpoints`` and
 ``/joint_states`` (paired by stamp, joints by name) and the peak motor voltage.
 """
 
@@ -19,7 +22,8 @@ import warnings
 import numpy as np
 
 from resonant_ctrl import paper
-from resonant_ctrl.bag.reader import BagReader, Progress, Series, TopicInfo
+from resonant_ctrl.bag.reader import BagReader, MissingTopicsError, Progress, Series, TopicInfo
+from resonant_ctrl.bag.recording import recorded_arm, RUN_CONFIG_RECORD
 
 #: Table 1 of the paper, maximum tip error per loop [mm]: loop 1, then loops 2, 3, 4, 5 ...
 PAPER_TABLE1_MM = paper.TABLE1_MM
@@ -57,8 +61,12 @@ class TopicNames:
     omega0: str = '/trajectory/omega0'
 
     def required(self) -> tuple[str, ...]:
-        """Return the topics without which there is no Table 1."""
-        return self.reference, self.actual
+        """Return the topics without which there is no Table 1 (and one of :meth:`actual_tip`)."""
+        return (self.reference,)
+
+    def actual_tip(self) -> tuple[str, ...]:
+        """Return the topics that give the actual tip, preferred first."""
+        return self.states, self.actual
 
     def topics(self) -> tuple[str, ...]:
         """Return every topic the analysis reads."""
@@ -106,12 +114,14 @@ def load_run(path: str | os.PathLike, names: TopicNames = TopicNames(),
     ------
     resonant_ctrl.bag.reader.BagReadError
         If the path is not a bag.
-    resonant_ctrl.bag.reader.MissingTopicsError
-        If the tip reference or actual topic is missing.
+    MissingTopicsError
+        If the tip reference is missing, or both the joint states and the actual tip are.
 
     """
     reader = BagReader(path)
     reader.require(*names.required())
+    if not any(topic in reader.topics for topic in names.actual_tip()):
+        raise MissingTopicsError(reader.path, names.actual_tip(), reader.topics)
     series = reader.series(names.topics(), progress=progress)
     return RunData(path=Path(path), names=names, series=series, topics=dict(reader.topics),
                    truncated=reader.truncated, warnings=list(reader.warnings),
@@ -234,6 +244,59 @@ class Aligned:
     voltage: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     unpaired_reference: int = 0
     unpaired_actual: int = 0
+    actual_source: str = ''
+
+
+def actual_tip(run: RunData) -> tuple[Series, str]:
+    """
+    Return the run's actual tip positions and where they come from.
+
+    The forward kinematics of ``/joint_states`` (joints by name) with the recorded arm; the
+    default arm when the bag has joint states but no ``run_config`` and no ``/tip/actual``
+    (with a warning in ``run.warnings``); else ``/tip/actual``.
+
+    Parameters
+    ----------
+    run
+        The run.
+
+    Returns
+    -------
+    tuple[Series, str]
+        A PointStamped-like series (``values['point']``, ``stamp_ns``) and its source.
+
+    Raises
+    ------
+    ValueError
+        If neither source has stamped messages.
+
+    """
+    names = run.names
+    states, tips = run.get(names.states), run.get(names.actual)
+    arm = None
+    if states is not None and states.stamp_ns is not None and 'position' in states.values:
+        record = run.metadata.get(RUN_CONFIG_RECORD)
+        try:
+            arm = recorded_arm(record) if record else None
+        except ValueError as error:
+            run.warnings.append(f'the recorded run configuration gives no arm ({error})')
+        if arm is None and tips is None:
+            from resonant_ctrl.params import arm_from, IK
+            arm = arm_from({spec.name: spec.default for spec in IK})
+            run.warnings.append(f'bag {run.path} has no run configuration: the actual tip is '
+                                f'the forward kinematics of {names.states} with the default arm')
+    if arm is not None:
+        q = states.values['position']
+        order = _column_order(('joint1', 'joint2', 'joint3'), states.names, 3)
+        points = arm.forward_many(q[:, order])
+        series = Series(topic=names.states, type_name='geometry_msgs/msg/PointStamped',
+                        log_ns=states.log_ns, publish_ns=states.publish_ns,
+                        stamp_ns=states.stamp_ns, values={'point': points})
+        return series, f'forward kinematics of {names.states}'
+    if tips is None or tips.stamp_ns is None:
+        raise ValueError(f'bag {run.path}: neither {names.states} nor {names.actual} has '
+                         'stamped messages')
+    return tips, names.actual
 
 
 def align(run: RunData) -> Aligned:
@@ -257,21 +320,23 @@ def align(run: RunData) -> Aligned:
 
     """
     names = run.names
-    ref, act = run.get(names.reference), run.get(names.actual)
-    if ref is None or act is None or ref.stamp_ns is None or act.stamp_ns is None:
-        raise ValueError(f'bag {run.path}: {names.reference} and {names.actual} must be '
-                         'non-empty geometry_msgs/PointStamped topics')
+    ref = run.get(names.reference)
+    if ref is None or ref.stamp_ns is None:
+        raise ValueError(f'bag {run.path}: {names.reference} must be a non-empty '
+                         'geometry_msgs/PointStamped topic')
+    act, source = actual_tip(run)
     stamps, p_ref, ia = _sampled_at(ref, 'point', act)
     if not len(stamps):
         raise ValueError(f'bag {run.path}: no stamp of {names.reference} matches one of '
-                         f'{names.actual}')
+                         f'{source}')
     t0 = int(stamps[0])
     p_act = act.values['point'][ia]
     out = Aligned(
         t0_ns=t0, tip_t=(stamps - t0) * 1e-9, tip_reference=p_ref, tip_actual=p_act,
         tip_error=np.linalg.norm(p_act - p_ref, axis=1),
         unpaired_reference=max(0, len(np.unique(ref.stamp_ns)) - len(stamps)),
-        unpaired_actual=max(0, len(np.unique(act.stamp_ns)) - len(stamps)))
+        unpaired_actual=max(0, len(np.unique(act.stamp_ns)) - len(stamps)),
+        actual_source=source)
 
     sp, st = run.get(names.setpoints), run.get(names.states)
     if (sp is not None and st is not None and sp.stamp_ns is not None
@@ -357,6 +422,7 @@ class TrackingTable:
     loops: tuple[LoopStats, ...]
     unpaired_reference: int = 0
     unpaired_actual: int = 0
+    actual_source: str = ''
 
     @property
     def omega0_rad_s(self) -> float:
@@ -433,4 +499,5 @@ def tracking_table(aligned: Aligned, period_s: float, period_source: str = '') -
     return TrackingTable(
         period_s=period_s, period_source=period_source, t0_ns=aligned.t0_ns, duration_s=last,
         joint_names=aligned.joint_names, loops=tuple(loops),
-        unpaired_reference=aligned.unpaired_reference, unpaired_actual=aligned.unpaired_actual)
+        unpaired_reference=aligned.unpaired_reference, unpaired_actual=aligned.unpaired_actual,
+        actual_source=aligned.actual_source)

@@ -295,3 +295,35 @@ def run_config_metadata(path: str | os.PathLike | None, version: str) -> dict[st
                     else 'inf'
     record['design'] = json.dumps(figures, sort_keys=True)
     return record
+
+
+def recorded_arm(record: Mapping[str, str]) -> Any | None:
+    """
+    Return the arm geometry a run was recorded with, from its ``run_config`` record.
+
+    Parameters
+    ----------
+    record
+        The bag's ``run_config`` metadata (:func:`run_config_metadata`).
+
+    Returns
+    -------
+    resonant_ctrl.kinematics.ArmGeometry | None
+        The ik node's ``arm.*`` parameters (defaults where the params file is silent), or
+        ``None`` when the record holds no params file.
+
+    Raises
+    ------
+    ValueError
+        If the recorded params file is not valid YAML or its ``arm.*`` values are invalid.
+
+    """
+    from resonant_ctrl.params import arm_from, IK
+
+    text = record.get('params_yaml')
+    if not text:
+        return None
+    doc = load_yaml(text)
+    if not isinstance(doc, dict):
+        raise ValueError('the recorded params file is not a ROS 2 params file')
+    return arm_from(_node_values(doc, 'ik', IK))

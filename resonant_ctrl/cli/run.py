@@ -4,6 +4,10 @@
 Example::
 
     resonant-ctrl run --mode lockstep --loops 5 --bag out/run1
+    resonant-ctrl run --loops 3 -p motor_sim:initial_offset:=[0.2,0.2,0.2]
+
+The whole effective configuration is checked before any process starts (unknown keys, values
+out of range, an unreachable path, an unwritable bag folder: exit code 2, nothing started).
 """
 
 from __future__ import annotations
@@ -14,8 +18,11 @@ from pathlib import Path
 import sys
 import tempfile
 
+from typing import Any
+
 from resonant_ctrl.graph import plan_graph, Supervisor
 from resonant_ctrl.params import MODES
+import yaml
 
 
 def default_config() -> Path:
@@ -44,7 +51,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument('--bag', type=Path, default=None,
                         help='record to this rosbag2 directory (must not exist)')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID for the graph (default: inherit)')
+                        help='ROS_DOMAIN_ID for the graph, 0..232 (default: inherit '
+                             'ROS_DOMAIN_ID, else 0); discovery stays on this host unless '
+                             'ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise (docs/network.md)')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
+                        help='override a parameter of one node (NAME:=VALUE for every node); '
+                             'VALUE is YAML, e.g. -p controller:joint2.lambda:=0.03; '
+                             'repeatable')
     parser.add_argument('--report', type=Path, default=None,
                         help='analysis output folder (default: <bag>_report)')
     parser.add_argument('--no-analysis', action='store_true', help='do not analyse the bag')
@@ -52,12 +65,33 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return parser
 
 
+def parse_overrides(assignments: list[str]) -> dict[str, dict[str, Any]]:
+    """
+    Return ``-p`` assignments as ``{node: {name: value}}`` (``/**`` without a node).
+
+    Raises
+    ------
+    ValueError
+        For an assignment without ``:=`` or a value that is not YAML.
+
+    """
+    overrides: dict[str, dict[str, Any]] = {}
+    for assignment in assignments:
+        target, sep, text = assignment.partition(':=')
+        node, _, name = target.rpartition(':')
+        if not sep or not name:
+            raise ValueError(f'-p {assignment}: expected NODE:NAME:=VALUE or NAME:=VALUE')
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise ValueError(f'-p {assignment}: the value is not valid YAML: {error}') from None
+        overrides.setdefault(node.lstrip('/') or '/**', {})[name] = value
+    return overrides
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the graph; exit 0, 1 if a node failed, 2 for invalid arguments, 130 on Ctrl-C."""
     config = args.config or default_config()
-    if args.bag is not None and args.bag.exists():
-        print(f'resonant-ctrl run: error: bag {args.bag} already exists', file=sys.stderr)
-        return 2
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(f'resonant-ctrl run: error: --domain-id must be 0..232, got {args.domain_id}',
               file=sys.stderr)
@@ -65,18 +99,42 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix='resonant_ctrl_') as work:
         try:
             plan = plan_graph(config, Path(work), args.mode, args.loops, args.bag,
-                              args.domain_id)
+                              args.domain_id, overrides=parse_overrides(args.param))
         except ValueError as error:
             print(f'resonant-ctrl run: error: {error}', file=sys.stderr)
             return 2
         print(f'[run] {args.mode}, {args.loops or "unlimited"} loops of {plan.period:.6f} s '
               f'({plan.duration:.3f} s), config {config}, ROS_DOMAIN_ID='
-              f'{plan.nodes[0].env.get("ROS_DOMAIN_ID", "0")}'
+              f'{plan.nodes[0].env.get("ROS_DOMAIN_ID", "0")}, discovery '
+              f'{plan.nodes[0].env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")}'
               + (f', recording to {args.bag}' if args.bag else ''))
+        warning = plan.bag_warning()
+        if warning:
+            print(f'[run] warning: {warning}')
         code = Supervisor(plan).run()
+    if args.bag is not None:
+        _report_bag(args.bag)
     if code == 0 and args.bag is not None and not args.no_analysis:
         code = _analyse(args.bag, args.report)
     return code
+
+
+def _report_bag(bag: Path) -> None:
+    """Say whether the bag was closed cleanly, or how much of it is readable."""
+    import warnings
+    from resonant_ctrl.bag.reader import BagReader
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            reader = BagReader(bag)
+            count = reader.message_count
+            truncated = reader.truncated
+    except Exception as error:  # noqa: B902 - any reader failure is reported, not raised
+        print(f'[run] the bag {bag} is not readable: {error}')
+        return
+    if truncated:
+        print(f'[run] the bag {bag} was not closed cleanly: {count} messages are readable '
+              '(up to its last complete chunk)')
 
 
 def _analyse(bag: Path, report: Path | None) -> int:

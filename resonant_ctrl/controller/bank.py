@@ -69,6 +69,8 @@ class ControllerBank:
             self.controllers.append(controller)
         self._gears = [joint.gear_ratio for joint in settings.joints]
         self.output = [0.0] * len(self.controllers)
+        #: The controllers that produced the last output, while a handover is pending.
+        self._previous: Sequence[DiscreteController] = ()
 
     def update(self, setpoints: Sequence[float], positions: Sequence[float]) -> list[float]:
         """
@@ -86,20 +88,61 @@ class ControllerBank:
         for controller in self.controllers:
             controller.reset()
         self.output = [0.0] * len(self.controllers)
+        self.__dict__.pop('update', None)  # a pending handover: nothing to match any more
+        self._previous = ()
 
-    def retuned(self, settings: BankSettings) -> ControllerBank:
+    def retuned(self, settings: BankSettings, bumpless: bool = True) -> ControllerBank:
         """
         Return a bank designed for ``settings`` that continues from this one's state.
 
-        The section states are carried over, so the output continues without a jump apart
-        from the change of the direct-feedthrough gain times the current error (bumpless in
-        the usual sense: the jump is bounded by ``|Δb0| |e|``).
+        The section states are carried over. Without ``bumpless`` the output then jumps at the
+        first update by the change of the direct feedthrough, at most
+        :meth:`feedthrough_bound` ``= |Δb0| |e| + |Δ(b0' k_aw)| |u - v|`` per joint. With
+        ``bumpless`` (the default) the first update of the new bank also runs the old
+        controllers on the same error and shifts each new lag state so that the output at the
+        switch equals the old bank's (to rounding); the difference then fades with the lag
+        pole (by ``-a1`` per step, 0.56 for the paper's design), so the largest extra step
+        is ``(1 + a1)`` times the unprotected jump. The 1 kHz path pays nothing for this: the
+        first update is an instance attribute that removes itself.
         """
         new = ControllerBank(settings)
         for old, fresh in zip(self.controllers, new.controllers):
             fresh.load_state(old.state())
         new.output = list(self.output)
+        if bumpless:
+            # Two re-tunings between cycles: match the controllers that ran last.
+            new._previous = self._previous or self.controllers
+            new.update = new._handover_update  # type: ignore[method-assign]
         return new
+
+    def _handover_update(self, setpoints: Sequence[float],
+                         positions: Sequence[float]) -> list[float]:
+        """Run the first cycle after :meth:`retuned`: match the old output, then step."""
+        del self.update  # back to the class method from the next cycle on
+        for i, (old, fresh, gear) in enumerate(zip(self._previous, self.controllers,
+                                                   self._gears)):
+            error = gear * (setpoints[i] - positions[i])
+            fresh.match_output(error, old.unsaturated_output(error))
+        self._previous = ()
+        return self.update(setpoints, positions)
+
+    def feedthrough_bound(self, other: ControllerBank, setpoints: Sequence[float],
+                          positions: Sequence[float]) -> list[float]:
+        """
+        Return, per joint, the jump a switch from ``other`` to this bank makes without handover.
+
+        That is ``|v_this - v_other|`` before saturation for the same states and error: the
+        change of the direct feedthrough times the error and the anti-windup excess.
+        """
+        bounds = []
+        for i, (mine, theirs, gear) in enumerate(zip(self.controllers, other.controllers,
+                                                     self._gears)):
+            error = gear * (setpoints[i] - positions[i])
+            saved = mine.state()
+            mine.load_state(theirs.state())
+            bounds.append(abs(mine.unsaturated_output(error) - theirs.unsaturated_output(error)))
+            mine.load_state(saved)
+        return bounds
 
     def robustness(self) -> list[Robustness]:
         """Return Ms, Mp, Mn of each joint's design."""

@@ -29,12 +29,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from resonant_ctrl.controller.plant import MotorPlant
 from resonant_ctrl.validation import require_finite, require_positive
+
+if TYPE_CHECKING:  # python-control is imported where it is used: nodes load faster
+    import control as ct
 
 #: Relative size of the polynomial-division remainder above which the design is rejected.
 _REMAINDER_TOLERANCE = 1e-9
@@ -173,10 +176,12 @@ class ResonantDesign:
 
     def transfer_function(self) -> ct.TransferFunction:
         """Return ``C(s)`` as a python-control transfer function (eq. 8)."""
+        import control as ct
         return ct.tf(self.num, self.den)
 
     def target_transfer_function(self) -> ct.TransferFunction:
         """Return the target complementary sensitivity ``T(s)`` of eq. (5)."""
+        import control as ct
         return ct.tf(self.etas.numerator(), target_denominator(self.plant.T, self.lam))
 
     def frequency_response(self, s: complex | np.ndarray) -> complex | np.ndarray:
@@ -331,6 +336,7 @@ def paper_eq8(plant: MotorPlant, lam: float, omega0: float) -> ct.TransferFuncti
     num = np.polymul([t, 1.0], cubic)
     den = np.polymul(np.polymul([k * t ** 2 * lam, 0.0], [1.0, 0.0, w2]),
                      [t * lam, 2 * t + 3 * lam])
+    import control as ct
     return ct.tf(num, den)
 
 

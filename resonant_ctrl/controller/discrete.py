@@ -28,6 +28,11 @@ from resonant_ctrl.controller.discretize import DiscreteResonant
 from resonant_ctrl.validation import require_finite, require_positive
 
 ANTI_WINDUP_MODES = ('back_calculation', 'conditional', 'none')
+#: Largest error magnitude [rad of motor angle] that :meth:`DiscreteController.step` is
+#: specified for: any sequence of finite errors within it gives finite, saturated outputs.
+#: :meth:`DiscreteController.step_checked` rejects larger ones; the nodes reject joint angles
+#: beyond :data:`resonant_ctrl.monitoring.VALUE_LIMIT`, which keeps ``N (q_d - q)`` within it.
+MAX_ERROR = 1e9
 
 
 def _saturated_mode_spectral_radius(discrete: DiscreteResonant, k_aw: float) -> float:
@@ -180,5 +185,34 @@ class DiscreteController:
             z[:] = rest[2 * index:2 * index + 2] or [0.0, 0.0]
 
     def step_checked(self, error: float) -> float:
-        """Like :meth:`step`, but reject a non-finite error with ``ValueError``."""
-        return self.step(require_finite('error', error))
+        """
+        Like :meth:`step`, but validate the error first.
+
+        Raises
+        ------
+        ValueError
+            If ``error`` is not a finite number of magnitude <= :data:`MAX_ERROR`.
+
+        """
+        error = require_finite('error', error)
+        if abs(error) > MAX_ERROR:
+            raise ValueError(f'error must be within +-{MAX_ERROR:g} rad, got {error!r}')
+        return self.step(error)
+
+    def unsaturated_output(self, error: float) -> float:
+        """Return the output before saturation that :meth:`step` would give (no state change)."""
+        xa = error + self.tracking_gain * self._excess
+        v = (self._ib0 + self._rb0) * xa + self._lb0 * error + self._zi + self._zl + self._zr1
+        for h, z in zip(self._harmonics, self._zh):
+            v += h[0] * xa + z[0]
+        return v
+
+    def match_output(self, error: float, target: float) -> None:
+        """
+        Shift the lag state so that the next ``step(error)`` gives ``target`` before saturation.
+
+        Bumpless transfer: the difference goes into the first-order lag, the only strictly
+        stable branch, so it fades by the lag pole ``-a1`` (0.56 per step for the paper's
+        design: ~2 ms) instead of staying in the integrator.
+        """
+        self._zl += target - self.unsaturated_output(error)

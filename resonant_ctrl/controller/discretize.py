@@ -27,12 +27,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from resonant_ctrl.controller.design import ParallelForm, ResonantDesign
 from resonant_ctrl.validation import require_positive
+
+if TYPE_CHECKING:  # python-control is imported where it is used: nodes load faster
+    import control as ct
 
 METHODS = ('tustin_prewarp', 'impulse', 'zoh', 'matched', 'tustin')
 DEFAULT_METHOD = 'tustin_prewarp'
@@ -56,6 +59,7 @@ class Section:
 
     def transfer_function(self, ts: float) -> ct.TransferFunction:
         """Return the section as a discrete python-control transfer function."""
+        import control as ct
         return ct.tf([self.b0, self.b1, self.b2], [1.0, self.a1, self.a2], ts)
 
 

@@ -7,10 +7,13 @@ The gear ratio ``N`` is part of the data: the joint angle is the motor angle div
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 from resonant_ctrl import paper
 from resonant_ctrl.validation import require_finite, require_positive
+
+if TYPE_CHECKING:  # python-control is imported where it is used: nodes load faster
+    import control as ct
 
 PAPER_K = paper.K
 PAPER_T = paper.T
@@ -55,6 +58,7 @@ class MotorPlant:
 
     def transfer_function(self) -> ct.TransferFunction:
         """Return ``G(s)`` as a python-control transfer function."""
+        import control as ct
         return ct.tf([self.K], [self.T, 1.0, 0.0])
 
     def frequency_response(self, s: complex) -> complex:

@@ -17,7 +17,6 @@ import math
 
 import numpy as np
 from resonant_ctrl.controller.design import ResonantDesign
-from scipy.optimize import minimize_scalar
 
 _POINTS_PER_DECADE = 2000
 
@@ -49,6 +48,7 @@ def _peak(num: np.ndarray, den: np.ndarray, w_min: float, w_max: float) -> Peak:
     if i == len(w) - 1:
         return Peak(max(float(mag[i]), at_infinity), math.inf)
     lo, hi = math.log10(w[max(i - 1, 0)]), math.log10(w[i + 1])
+    from scipy.optimize import minimize_scalar  # here: the nodes that never call it load faster
     result = minimize_scalar(
         lambda x: -abs(np.polyval(num, 1j * 10 ** x) / np.polyval(den, 1j * 10 ** x)),
         bounds=(lo, hi), method='bounded', options={'xatol': 1e-12})

@@ -12,17 +12,30 @@ import copy
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
+import shutil
 import sys
+import tempfile
 from typing import Any
 
-from resonant_ctrl.params import ELLIPSE, ellipse_from, MODES, spec_table
+from resonant_ctrl.config import (
+    check_run_config, check_sections, ConfigError, effective_values, load_params_file,
+    node_parameters)
+from resonant_ctrl.params import ellipse_from, MODES
 import yaml
+
+__all__ = ['check_bag_path', 'ConfigError', 'GraphPlan', 'load_params_file', 'NodeLaunch',
+           'node_parameters', 'plan_graph', 'trajectory_period']
 
 #: Start order; the simulator starts last and is stopped first, the logger is stopped last.
 GRAPH_NODES = ('trajectory', 'ik', 'controller', 'motor_sim')
 LOGGER = 'mcap_logger'
 #: Nodes that follow the simulator's /clock in lockstep mode.
 SIM_TIME_NODES = ('trajectory', 'ik', 'controller')
+#: Least free space on the bag's file system for ``resonant-ctrl run`` to start recording.
+MIN_FREE_BYTES = 2**20
+#: What a run of the default graph records per second of simulated time (measured: 1.5 MiB
+#: for one 4.844 s loop, zstd), for the free-space warning.
+BAG_BYTES_PER_SECOND = 330_000
 
 
 @dataclass(frozen=True)
@@ -46,69 +59,75 @@ class GraphPlan:
     duration: float
     mode: str
     bag: Path | None
+    #: Free space on the bag's file system at planning time [bytes] (0 without a bag).
+    bag_free: int = 0
 
-
-def load_params_file(path: Path) -> dict[str, Any]:
-    """
-    Read a ROS 2 params file.
-
-    Raises
-    ------
-    ValueError
-        If the file is missing, not YAML, or not a mapping of node names to ``ros__parameters``.
-
-    """
-    try:
-        text = Path(path).read_text()
-    except OSError as error:
-        raise ValueError(f'cannot read params file {path}: {error.strerror}') from None
-    try:
-        data = yaml.safe_load(text) or {}
-    except yaml.YAMLError as error:
-        raise ValueError(f'params file {path} is not valid YAML: {error}') from None
-    if not isinstance(data, dict):
-        raise ValueError(f'params file {path} must map node names to ros__parameters')
-    for node, section in data.items():
-        if not isinstance(section, dict) or 'ros__parameters' not in section:
-            raise ValueError(
-                f'params file {path}: entry {node!r} must contain a ros__parameters mapping')
-    return data
-
-
-def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
-    flat = {}
-    for key, value in tree.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, dict):
-            flat.update(_flatten(value, name + '.'))
-        else:
-            flat[name] = value
-    return flat
-
-
-def node_parameters(data: dict[str, Any], node: str) -> dict[str, Any]:
-    """Return the flat parameters a node gets from a params file (``/**`` then its own)."""
-    values: dict[str, Any] = {}
-    for key in ('/**', node, f'/{node}'):
-        section = data.get(key)
-        if section:
-            values.update(_flatten(section.get('ros__parameters') or {}))
-    return values
+    def bag_warning(self) -> str:
+        """Return a warning if the bag will likely not fit on its file system, else ''."""
+        need = self.duration * BAG_BYTES_PER_SECOND
+        if self.bag is None or not self.duration or self.bag_free >= need:
+            return ''
+        return (f'only {self.bag_free / 2**20:.1f} MiB free for the bag {self.bag}; a run of '
+                f'{self.duration:.1f} s records about {need / 2**20:.1f} MiB: the disk will '
+                'fill up and the recording stop early')
 
 
 def _set(data: dict[str, Any], node: str, name: str, value: Any) -> None:
-    data.setdefault(node, {}).setdefault('ros__parameters', {})
-    data[node]['ros__parameters'][name] = value
+    """Set a dotted parameter in ``node``'s section, nested as in a hand-written file."""
+    tree = data.setdefault(node, {})
+    if tree.get('ros__parameters') is None:
+        tree['ros__parameters'] = {}
+    tree = tree['ros__parameters']
+    *groups, leaf = name.split('.')
+    for group in groups:
+        if not isinstance(tree.get(group), dict):
+            tree.pop(group, None)
+            tree[group] = {}
+        tree = tree[group]
+    tree[leaf] = value
 
 
 def trajectory_period(data: dict[str, Any]) -> float:
     """Return the period [s] of the ellipse the params file describes."""
-    values = {spec.name: spec.default for spec in ELLIPSE}
-    specs = spec_table(ELLIPSE)
-    for name, value in node_parameters(data, 'trajectory').items():
-        if name in specs:
-            values[name] = specs[name].validate(value)
-    return ellipse_from(values).period
+    return ellipse_from(effective_values(data, 'trajectory')).period
+
+
+def check_bag_path(bag: Path) -> int:
+    """
+    Check that the bag directory can be created, before any process starts.
+
+    Returns
+    -------
+    int
+        The free space on its file system [bytes].
+
+    Raises
+    ------
+    ValueError
+        If ``bag`` exists, or its nearest existing parent is not a writable directory or has
+        less than :data:`MIN_FREE_BYTES` free.
+
+    """
+    bag = Path(bag)
+    if bag.exists() or bag.is_symlink():
+        raise ValueError(f'bag {bag} already exists (a bag directory must be new)')
+    parent = bag.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f'cannot create the bag {bag}: {parent} is not a directory')
+    try:
+        probe = tempfile.mkdtemp(prefix='.resonant_ctrl_probe_', dir=parent)
+        os.rmdir(probe)
+    except OSError as error:
+        raise ValueError(f'cannot create the bag {bag}: {parent} is not writable '
+                         f'({error.strerror or error})') from None
+    free = shutil.disk_usage(parent).free
+    if free < MIN_FREE_BYTES:
+        raise ValueError(f'cannot record the bag {bag}: only {free / 2**20:.2f} MiB free on the '
+                         f'file system of {parent} (at least {MIN_FREE_BYTES / 2**20:g} MiB '
+                         'needed)')
+    return free
 
 
 def node_environment(domain_id: int | None) -> dict[str, str]:
@@ -160,7 +179,9 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
     Raises
     ------
     ValueError
-        For an unreadable params file, an unknown mode or a negative number of loops.
+        (:class:`~resonant_ctrl.config.ConfigError` for the configuration) for an unreadable
+        or invalid params file or override, an unreachable path, an unknown mode, a negative
+        number of loops, or a bag directory that cannot be created; nothing is started.
 
     """
     if mode not in MODES:
@@ -168,17 +189,17 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
     if loops < 0:
         raise ValueError(f'loops must be >= 0, got {loops}')
     data = copy.deepcopy(load_params_file(config))
+    source = f'params file {config}'
+    check_sections(data, source)
+    if overrides:
+        check_sections({node: {'ros__parameters': dict(values)}
+                        for node, values in overrides.items()}, '-p')
+        source += ' with the -p overrides'
+    free = check_bag_path(bag) if bag is not None else 0
     period = trajectory_period(data)
-    ts = float(node_parameters(data, 'motor_sim').get('ts', 1e-3))
+    ts = effective_values(data, 'motor_sim')['ts']
     # A whole number of steps, so that the simulator and the trajectory agree on the last one.
     duration = round(loops * period / ts) * ts
-    clock_every = int(node_parameters(data, 'motor_sim').get('clock_every', 10))
-    lookahead = int(node_parameters(data, 'trajectory').get('lookahead_steps', 50))
-    if mode == 'lockstep' and lookahead < clock_every:
-        raise ValueError(
-            f'trajectory lookahead_steps = {lookahead} must be >= motor_sim clock_every = '
-            f'{clock_every}: the trajectory releases references only when /clock arrives, so '
-            'the controller would wait for a setpoint that is never published')
     _set(data, '/**', 'mode', mode)
     for node in SIM_TIME_NODES:
         _set(data, node, 'use_sim_time', mode == 'lockstep')
@@ -195,6 +216,7 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
     for node, values in (overrides or {}).items():
         for name, value in values.items():
             _set(data, node, name, value)
+    check_run_config(data, source, mode, duration)
     work_dir.mkdir(parents=True, exist_ok=True)
     params_file = work_dir / 'params.yaml'
     if bag is not None:
@@ -206,4 +228,4 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
                                '--params-file', str(params_file)], env)
              for name in names]
     return GraphPlan(nodes=nodes, params_file=params_file, parameters=data, period=period,
-                     loops=loops, duration=duration, mode=mode, bag=bag)
+                     loops=loops, duration=duration, mode=mode, bag=bag, bag_free=free)

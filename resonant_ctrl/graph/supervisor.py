@@ -2,8 +2,8 @@
 Run the node processes of a plan: stream their logs, show progress, stop them in order.
 
 The run ends when the simulator finishes (exit 0 after the planned number of steps). Then the
-graph is stopped front to back (trajectory, ik, controller) and the logger last, so that it
-records everything and finalises the bag. Any node that exits on its own before that is a
+graph is stopped (controller, trajectory, ik) and the logger last, so that it records
+everything and finalises the bag. Any node that exits on its own before that is a
 failure: the others are stopped the same way and the run exits non-zero, naming the node.
 """
 
@@ -12,17 +12,58 @@ from __future__ import annotations
 import math
 import queue
 import re
+import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
-from typing import IO
+from typing import Any, IO
 
 from resonant_ctrl.graph.plan import GraphPlan, LOGGER
 
 _PROGRESS = re.compile(r'progress step=(\d+) sim_time=([0-9.]+) rtf=([0-9.]+)')
 STOP_TIMEOUT = 10.0
+#: Below this much free space on the bag's file system the recording is failing.
+LOW_FREE_BYTES = 64 * 1024
+#: Linux: start each node through ``setpriv --pdeathsig SIGTERM`` so that it stops cleanly
+#: even if the supervisor itself is killed (SIGKILL leaves no chance to stop the graph).
+_SETPRIV = shutil.which('setpriv') if sys.platform.startswith('linux') else None
+
+
+def describe_exit(code: int) -> str:
+    """Return ``exited with code N`` or ``was killed by SIGNAME`` for a return code."""
+    if code < 0:
+        try:
+            return f'was killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'was killed by signal {-code}'
+    meaning = {2: ' (invalid configuration)', 3: ' (lockstep timeout)'}.get(code, '')
+    return f'exited with code {code}{meaning}'
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    """Turn SIGTERM and SIGHUP into the Ctrl-C path: stop the graph in order."""
+    raise KeyboardInterrupt
+
+
+def _catch_termination() -> dict[int, Any]:
+    """Handle SIGTERM and SIGHUP like SIGINT; return the previous handlers (main thread only)."""
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        try:
+            previous[sig] = signal.signal(sig, _interrupt)
+        except ValueError:  # not the main thread: leave the handlers alone
+            break
+    return previous
+
+
+def _ignore_sigint() -> Any:
+    """Ignore SIGINT; return the previous handler (None outside the main thread)."""
+    try:
+        return signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:
+        return None
 
 
 class Supervisor:
@@ -49,14 +90,19 @@ class Supervisor:
         self.rtf = math.nan
         self._tty = hasattr(out, 'isatty') and out.isatty()
         self._progress_shown = False
+        self._disk_checked = 0.0
+        self.disk_full = False
 
     # -- processes ------------------------------------------------------------------------
 
     def _start(self) -> None:
         width = max(len(n.name) for n in self.plan.nodes)
         for launch in self.plan.nodes:
+            command = list(launch.command)
+            if _SETPRIV:
+                command = [_SETPRIV, '--pdeathsig', 'SIGTERM', '--'] + command
             process = subprocess.Popen(
-                launch.command, env=launch.env, stdout=subprocess.PIPE,
+                command, env=launch.env, stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
                 start_new_session=True)
             self.processes[launch.name] = process
@@ -83,10 +129,12 @@ class Supervisor:
                 except ProcessLookupError:
                     break
             if process.returncode not in (0, -signal.SIGINT):
-                self.failures.append(f'{name} exited with code {process.returncode} on stop')
+                self.failures.append(f'{name} {describe_exit(process.returncode)} on stop')
 
     def _stop_all(self, first: list[str]) -> None:
-        order = first + [n for n in ('trajectory', 'ik', 'controller', 'motor_sim')
+        # The controller first: once the simulator has stopped, its watchdog would report
+        # the joint states stale while it waits for its turn.
+        order = first + [n for n in ('controller', 'trajectory', 'ik', 'motor_sim')
                          if n not in first] + [LOGGER]
         self._stop([n for n in order if n in self.processes])
 
@@ -129,33 +177,79 @@ class Supervisor:
             except queue.Empty:
                 return
 
+    def _check_disk(self) -> None:
+        """Report once when the bag's file system is (nearly) full."""
+        bag = self.plan.bag
+        now = time.monotonic()
+        if bag is None or self.disk_full or now - self._disk_checked < 1.0:
+            return
+        self._disk_checked = now
+        try:
+            free = shutil.disk_usage(bag if bag.exists() else bag.parent).free
+        except OSError:
+            return
+        if free < LOW_FREE_BYTES:
+            self.disk_full = True
+            self.failures.append(f'recording: the file system of {bag} is full')
+            self._print(f'[run] ERROR: the file system of the bag {bag} is full ({free} bytes '
+                        'free): the recording fails from here on; what was written before '
+                        'stays readable')
+
     # -- the run --------------------------------------------------------------------------
 
     def run(self) -> int:
         """
         Run the graph to the end; return 0, 1 (a node failed) or 130 (interrupted).
 
-        Ctrl-C stops the simulator first, then the rest in order, and finalises the bag.
+        Ctrl-C (or SIGTERM, SIGHUP) stops the simulator first, then the rest in order, and
+        finalises the bag; so does a node that dies.
         """
-        self._start()
-        interrupted = False
+        handlers = _catch_termination()
         try:
+            return self._run()
+        finally:
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
+
+    def _run(self) -> int:
+        interrupted = False
+        previous = None
+        try:
+            self._start()
             while True:
                 self._drain(0.1)
+                self._check_disk()
                 sim = self.processes['motor_sim'].poll()
                 if sim is not None:
                     if sim != 0:
-                        self.failures.append(f'motor_sim exited with code {sim}')
+                        self.failures.append(f'motor_sim {describe_exit(sim)}')
+                        self._print('[run] motor_sim stopped during the run: stopping the '
+                                    'graph (logger last)')
                     break
                 died = [(n, p.returncode) for n, p in self.processes.items()
                         if n != 'motor_sim' and p.poll() is not None]
                 if died:
-                    self.failures += [f'{n} exited with code {c}' for n, c in died]
+                    self.failures += [f'{n} {describe_exit(c)}' for n, c in died]
+                    self._print(f'[run] {", ".join(n for n, _ in died)} stopped during the '
+                                'run: stopping the graph (simulator first, logger last)')
                     break
         except KeyboardInterrupt:
             interrupted = True
-            self._print('[run] interrupted: stopping the graph')
-        self._stop_all(['motor_sim'] if interrupted or self.failures else [])
+            # A second Ctrl-C must not abandon the nodes half-stopped: the stop escalates to
+            # SIGTERM and SIGKILL by itself.
+            previous = _ignore_sigint()
+            for sig in (signal.SIGTERM, signal.SIGHUP):
+                signal.signal(sig, signal.SIG_IGN)
+            self._print('[run] interrupted: stopping the graph (simulator first, logger last)')
+        try:
+            self._stop_all(['motor_sim'] if interrupted or self.failures else [])
+        finally:
+            if interrupted and previous is not None:
+                signal.signal(signal.SIGINT, previous)
+        reported = {failure.split(' ', 1)[0] for failure in self.failures}
+        for name, process in self.processes.items():
+            if name not in reported and process.returncode not in (0, -signal.SIGINT, None):
+                self.failures.append(f'{name} {describe_exit(process.returncode)}')
         deadline = time.monotonic() + 1.0
         while time.monotonic() < deadline and not self.lines.empty():
             self._drain(0.05)

@@ -196,6 +196,35 @@ class ArmGeometry:
         height = self.base_height + upper_arm * math.sin(q2) + forearm * math.sin(q23)
         return np.array((radius * math.cos(q1), radius * math.sin(q1), height))
 
+    def forward_many(self, q: ArrayLike) -> NDArray[np.float64]:
+        """
+        Compute the tip positions of many joint vectors at once.
+
+        Parameters
+        ----------
+        q
+            Joint angles, shape ``(N, 3)`` [rad].
+
+        Returns
+        -------
+        NDArray[np.float64]
+            Tip positions in the base frame [m], shape ``(N, 3)``; equal to :meth:`forward`
+            row by row to rounding.
+
+        Raises
+        ------
+        ValueError
+            If ``q`` is not of shape ``(N, 3)``.
+
+        """
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != 3:
+            raise ValueError(f'joint angles must have shape (N, 3), got {q.shape}')
+        q2, q23 = q[:, 1], q[:, 1] + q[:, 2]
+        radius = self.upper_arm * np.cos(q2) + self.forearm * np.cos(q23)
+        height = self.base_height + self.upper_arm * np.sin(q2) + self.forearm * np.sin(q23)
+        return np.column_stack((radius * np.cos(q[:, 0]), radius * np.sin(q[:, 0]), height))
+
     def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
         """
         Compute the analytic position Jacobian ``d p / d q``.

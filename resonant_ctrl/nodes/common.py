@@ -6,12 +6,17 @@ import math
 import sys
 from typing import Any, Callable, Sequence
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from resonant_ctrl.config import check_node_arguments
+from resonant_ctrl.monitoring import JOINT_NAMES as _JOINT_NAMES
 from resonant_ctrl.params import ParamSpec, spec_table
 
 #: The 1 kHz streams: reliable, deep enough that a subscriber lagging up to 10 s behind (the
@@ -25,18 +30,36 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The subscriptions to the 1 kHz streams in realtime mode: as :data:`STREAM_QOS` but
+#: volatile, so that a node (re)started during a run does not get the history kept by the
+#: transient-local publishers (thousands of old states answered in a burst).
+REALTIME_INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.VOLATILE)
 #: /diagnostics, as diagnostic_updater publishes it.
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
 
-JOINT_NAMES = ['joint1', 'joint2', 'joint3']
+JOINT_NAMES = _JOINT_NAMES
+
+
+def input_qos(mode: str) -> QoSProfile:
+    """Return the QoS of a 1 kHz input subscription in ``mode``."""
+    return STREAM_QOS if mode == 'lockstep' else REALTIME_INPUT_QOS
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """Return the ROS parameter descriptor of ``spec`` (description, range, read-only)."""
+    """
+    Return the ROS parameter descriptor of ``spec`` (description, range, read-only).
+
+    Typing is dynamic so that a value of the wrong type reaches :meth:`ParamSpec.validate`,
+    whose message names the parameter, the value and what is allowed (rclpy's own type check
+    names neither), and an integer is accepted for a float.
+    """
     desc = ParameterDescriptor(
-        description=f'{spec.description}; {spec.allowed()}', read_only=spec.read_only)
+        description=f'{spec.description}; {spec.allowed()}', read_only=spec.read_only,
+        dynamic_typing=True)
     if spec.kind is float and spec.low is not None and spec.high is not None:
         desc.floating_point_range = [FloatingPointRange(
             from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
@@ -89,15 +112,23 @@ class ParameterGuard:
                 if spec is None:
                     continue  # use_sim_time and other built-ins
                 updated[parameter.name] = spec.validate(parameter.value)
-            if self.check is not None:
-                self.check(updated)
         except ValueError as error:
-            self.rejected += 1
-            self.node.get_logger().warning(f'rejected parameter change: {error}')
-            return SetParametersResult(successful=False, reason=str(error))
+            return self._reject(str(error))
+        if self.check is not None:
+            try:
+                self.check(updated)
+            except ValueError as error:  # valid values, but no valid design (or path) with them
+                change = ', '.join(f'{p.name} = {p.value!r}' for p in parameters)
+                return self._reject(f'{change} refused: {error}')
         self.values.clear()
         self.values.update(updated)
         return SetParametersResult(successful=True)
+
+    def _reject(self, reason: str) -> SetParametersResult:
+        self.rejected += 1
+        self.node.get_logger().warning(f'rejected parameter change: {reason}; the old values '
+                                       'stay')
+        return SetParametersResult(successful=False, reason=reason)
 
 
 def stamp_to_ns(stamp: Any) -> int:
@@ -118,6 +149,36 @@ def all_finite(values: Sequence[float]) -> bool:
     return True
 
 
+def diagnostics_array(node: Node, name: str, level: bytes, message: str,
+                      values: dict[str, Any]) -> DiagnosticArray:
+    """Return a ``/diagnostics`` message with one status of ``values`` (floats to 6 digits)."""
+    status = DiagnosticStatus(level=level, name=f'{node.get_name()}: {name}',
+                              hardware_id='resonant_ctrl', message=message)
+    status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
+                     for k, v in values.items()]
+    array = DiagnosticArray()
+    array.header.stamp = node.get_clock().now().to_msg()
+    array.status = [status]
+    return array
+
+
+def until_shutdown(node: Node, callback: Callable[[], None]) -> Callable[[], None]:
+    """
+    Wrap a timer callback so that a publish racing the shutdown does not log a traceback.
+
+    On SIGINT the context is shut down while the executor may still fire a due timer, whose
+    publish then fails ("publisher's context is invalid"): such an error is ignored once the
+    context is no longer ok, and raised otherwise.
+    """
+    def guarded() -> None:
+        try:
+            callback()
+        except Exception:  # noqa: B902 - re-raised unless the node is shutting down
+            if node.context.ok():
+                raise
+    return guarded
+
+
 def make_executor() -> Any:
     """Return the executor the nodes spin on (EventsExecutor: lowest latency at 1 kHz)."""
     try:
@@ -128,15 +189,30 @@ def make_executor() -> Any:
         return SingleThreadedExecutor()
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             name: str | None = None, specs: Sequence[ParamSpec] | None = None) -> int:
     """
     Create the node, spin it until shutdown, and clean up; return the exit code.
 
     SIGINT and SIGTERM shut the context down (rclpy's signal handlers); a node that finishes
-    by itself sets ``node.exit_code`` and calls ``rclpy.shutdown()``. A ``ValueError`` while
-    building the node (bad parameters) is reported in one line with exit code 2.
+    by itself sets ``node.exit_code`` and calls ``rclpy.shutdown()``. With ``name`` and
+    ``specs``, the params files and ``-p`` overrides of the command line are checked first
+    (:func:`resonant_ctrl.config.check_node_arguments`). A bad configuration (that check, a
+    params file rcl cannot parse, a ``ValueError`` or a parameter exception while building the
+    node) is reported in one line with exit code 2, before anything is created.
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    argv = list(args if args is not None else sys.argv)
+    try:
+        if name is not None and specs is not None:
+            check_node_arguments(name, specs, argv)
+        rclpy.init(args=argv)
+    except ValueError as error:  # ConfigError: the message names the file and the node
+        print(f'[ERROR] {error}', file=sys.stderr)
+        return 2
+    except _rclpy.RCLError as error:
+        print(f'[ERROR] {name or "node"}: cannot start: {str(error).splitlines()[0]}',
+              file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
@@ -149,16 +225,16 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as error:
+    except (ValueError, ParameterException) as error:
         if rclpy.ok():
-            print(f'[ERROR] {error}', file=sys.stderr)
+            print(f'[ERROR] {name or "node"}: {error}', file=sys.stderr)
             code = 2
     except Exception:  # noqa: B902 - a signal during start-up invalidates the context
         if rclpy.ok():
             raise
     finally:
         if node is not None:
+            node.destroy_node()  # may set exit_code (the recorder closes its bag here)
             code = code or getattr(node, 'exit_code', 0)
-            node.destroy_node()
         rclpy.try_shutdown()
     return code

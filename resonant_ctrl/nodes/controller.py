@@ -7,6 +7,15 @@ Subscribes ``/joint_setpoints`` and ``/joint_states`` (sensor_msgs/JointState) a
 
 In lockstep mode a command is computed when the setpoint and the state with the same stamp
 have both arrived; in realtime mode every state is answered at once with the latest setpoint.
+
+Bad input (NaN or infinite values, joint angles beyond ±1000 rad, wrong joint names or array
+lengths, stamps out of order or more than ``future_tolerance`` ahead) is dropped and counted by
+reason on ``/diagnostics``; the last good value stays. In realtime mode the wall-clock age of
+each input is watched: setpoints older than ``stale_timeout`` make every answer the safe output
+(``stale_action``: zero volts, or hold the last good setpoint); joint states older than that
+make a wall timer publish zero volts once (the simulator holds the last command); either
+reports ERROR and control resumes by itself when fresh data return. A non-finite output is
+never published: the controllers are reset and zero volts go out instead.
 """
 
 from __future__ import annotations
@@ -15,31 +24,26 @@ import math
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
-from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
+from resonant_ctrl.config import bank_settings
+from resonant_ctrl.controller.bank import ControllerBank
+from resonant_ctrl.monitoring import (
+    DropCounter, Freshness, joint_positions, joint_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    all_finite, declare_parameters, DIAGNOSTICS_QOS, JOINT_NAMES, LATCHED_QOS, ParameterGuard,
-    run_node, stamp_to_ns, STREAM_QOS)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, input_qos, JOINT_NAMES, LATCHED_QOS,
+    ParameterGuard, run_node, stamp_to_ns, STREAM_QOS, until_shutdown)
 from resonant_ctrl.params import CONTROLLER, JOINTS
 from resonant_ctrl.timing import LoopStatistics
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+__all__ = ['bank_settings', 'ControllerNode', 'main']
+
 #: How many unmatched lockstep setpoints or states are kept (a few hundred ms at 1 kHz).
 _PENDING_LIMIT = 2000
-
-
-def bank_settings(values: dict[str, Any], omega0: float) -> BankSettings:
-    """Return the bank settings described by the node's parameter values."""
-    return BankSettings(
-        joints=tuple(JointTuning(K=values[f'{j}.K'], T=values[f'{j}.T'],
-                                 gear_ratio=values[f'{j}.gear_ratio'],
-                                 lam=values[f'{j}.lambda'],
-                                 voltage_limit=values[f'{j}.voltage_limit']) for j in JOINTS),
-        omega0=omega0, ts=values['ts'], method=values['method'],
-        anti_windup=values['anti_windup'])
+_ZERO = [0.0, 0.0, 0.0]
 
 
 class ControllerNode(Node):
@@ -57,22 +61,40 @@ class ControllerNode(Node):
             self._log_design('initial design')
         self.guard = ParameterGuard(self, CONTROLLER, self.values, self._check_parameters)
         self.stats = LoopStatistics(self.values['ts'])
-        self.dropped = {'setpoints': 0, 'states': 0}
+        self.drops = DropCounter(('setpoints', 'states', 'omega0'))
+        tolerance = int(round(self.values['future_tolerance'] * 1e9))
+        self.setpoint_gate = StampGate(tolerance, self._now_ns)
+        self.state_gate = StampGate(tolerance, self._now_ns)
         self.pending_setpoints: dict[int, tuple[float, float, float]] = {}
         self.pending_states: dict[int, tuple[float, float, float]] = {}
         self.latest_setpoint: tuple[float, float, float] | None = None
         self.unanswered: list[tuple[Any, tuple, tuple]] = []
+        self.last_stamp: Any = None
+        self.nonfinite_outputs = 0
+        self.safe_cycles = 0
+        self.stale_events = 0
+        self.zero_on_stale = self.values['stale_action'] == 'zero'
+        self.setpoint_age = Freshness(self.values['stale_timeout'], time.monotonic)
+        self.state_age = Freshness(self.values['stale_timeout'], time.monotonic)
         self.command = JointState()
         self.command.name = list(JOINT_NAMES)
         self.command.effort = [0.0, 0.0, 0.0]
         self.publisher = self.create_publisher(JointState, 'motor_commands', STREAM_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, 'joint_setpoints', self._on_setpoint, STREAM_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_state, STREAM_QOS)
+        qos = input_qos(self.values['mode'])
+        self.create_subscription(JointState, 'joint_setpoints', self._on_setpoint, qos)
+        self.create_subscription(JointState, 'joint_states', self._on_state, qos)
         self.create_subscription(Float64, 'trajectory/omega0', self._on_omega0, LATCHED_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self.create_timer(self.values['diagnostics_period'], self._publish_diagnostics)
+        self.create_timer(self.values['diagnostics_period'],
+                          until_shutdown(self, self._publish_diagnostics))
+        if not self.lockstep:
+            self.create_timer(min(self.values['stale_timeout'] / 4.0, 0.05),
+                              until_shutdown(self, self._watchdog))
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
 
     # -- design ---------------------------------------------------------------------------
 
@@ -90,7 +112,9 @@ class ControllerNode(Node):
         first = self.bank is None
         self.bank = (self.bank.retuned(settings) if self.bank is not None
                      else ControllerBank(settings))
-        self._log_design('re-designed')
+        after = ('' if self.last_stamp is None
+                 else f' after the cycle stamped {stamp_to_ns(self.last_stamp)} ns')
+        self._log_design(f're-designed{after}')
         if first:
             waiting, self.unanswered = self.unanswered, []
             for cycle in waiting:
@@ -106,15 +130,19 @@ class ControllerNode(Node):
             f'{[j.lam for j in s.joints]}, method={s.method}, ts={s.ts}; {figures}')
 
     def _on_omega0(self, msg: Float64) -> None:
-        if not (math.isfinite(msg.data) and msg.data > 0.0):
-            self.dropped['setpoints'] += 1
+        if not (math.isfinite(msg.data) and 0.0 < msg.data <= 1000.0):
+            self._drop('omega0', 'nonfinite' if not math.isfinite(msg.data) else 'range',
+                       f'omega0 = {msg.data!r} (must be > 0 and <= 1000 rad/s)')
             return
-        self.topic_omega0 = msg.data
         if self.values['omega0'] == 0.0:
+            previous, self.topic_omega0 = self.topic_omega0, msg.data
             try:
                 self._check_parameters(self.values)
             except ValueError as error:
-                self.get_logger().error(f'cannot design for omega0 = {msg.data}: {error}')
+                self.topic_omega0 = previous
+                self._drop('omega0', 'design', f'cannot design for omega0 = {msg.data}: {error}')
+        else:
+            self.topic_omega0 = msg.data
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         if self.bank is None:
@@ -124,31 +152,36 @@ class ControllerNode(Node):
         response.success, response.message = True, 'controller states reset'
         return response
 
+    def _drop(self, input_name: str, reason: str, what: str = '') -> None:
+        self.drops.add(input_name, reason)
+        self.get_logger().warning(
+            f'dropped {input_name} message ({reason}){": " + what if what else ""}; '
+            f'{self.drops.total(input_name)} so far', throttle_duration_sec=1.0)
+
     # -- the 1 kHz path -------------------------------------------------------------------
 
     @staticmethod
     def _positions(msg: JointState) -> tuple[float, float, float] | None:
-        names, positions = msg.name, msg.position
-        if len(positions) != 3:
-            return None
-        if list(names) != JOINT_NAMES:
-            try:
-                order = [list(names).index(name) for name in JOINT_NAMES]
-            except ValueError:
-                return None
-            positions = [positions[i] for i in order]
-        values = (positions[0], positions[1], positions[2])
-        return values if all_finite(values) else None
+        return joint_positions(msg.name, msg.position)
+
+    def _reject(self, input_name: str, msg: JointState) -> None:
+        self._drop(input_name, joint_problem(msg.name, msg.position) or 'range')
 
     def _on_setpoint(self, msg: JointState) -> None:
-        setpoint = self._positions(msg)
+        setpoint = joint_positions(msg.name, msg.position)
         if setpoint is None:
-            self.dropped['setpoints'] += 1
+            self._reject('setpoints', msg)
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        problem = self.setpoint_gate.check(stamp)
+        if problem:
+            self._drop('setpoints', problem, f'stamp {stamp} ns')
             return
         if not self.lockstep:
             self.latest_setpoint = setpoint
+            if self.setpoint_age.seen(time.monotonic()):
+                self._recovered('setpoints')
             return
-        stamp = stamp_to_ns(msg.header.stamp)
         state = self.pending_states.pop(stamp, None)
         if state is None:
             self._remember(self.pending_setpoints, stamp, setpoint)
@@ -156,15 +189,27 @@ class ControllerNode(Node):
             self._answer(msg.header.stamp, setpoint, state)
 
     def _on_state(self, msg: JointState) -> None:
-        state = self._positions(msg)
+        state = joint_positions(msg.name, msg.position)
         if state is None:
-            self.dropped['states'] += 1
-            return
-        if not self.lockstep:
-            if self.latest_setpoint is not None:
-                self._answer(msg.header.stamp, self.latest_setpoint, state)
+            self._reject('states', msg)
             return
         stamp = stamp_to_ns(msg.header.stamp)
+        problem = self.state_gate.check(stamp)
+        if problem:
+            self._drop('states', problem, f'stamp {stamp} ns')
+            return
+        if not self.lockstep:
+            now = time.monotonic()
+            if self.state_age.seen(now):
+                self._recovered('joint states')
+            if self.latest_setpoint is not None:
+                if self.setpoint_age.expired(now):
+                    self._went_stale('setpoints', self.setpoint_age)
+                if self.setpoint_age.stale:
+                    self._answer_stale(msg.header.stamp, state)
+                else:
+                    self._answer(msg.header.stamp, self.latest_setpoint, state)
+            return
         setpoint = self.pending_setpoints.pop(stamp, None)
         if setpoint is None:
             self._remember(self.pending_states, stamp, state)
@@ -188,45 +233,104 @@ class ControllerNode(Node):
             return
         start = time.perf_counter_ns()
         voltages = bank.update(setpoint, state)
+        if not math.isfinite(voltages[0] + voltages[1] + voltages[2]):
+            voltages = self._nonfinite_output(voltages)
         command = self.command
         command.header.stamp = stamp
         command.effort = voltages
         self.publisher.publish(command)
+        self.last_stamp = stamp
         self.stats.record(stamp_to_ns(stamp), start, time.perf_counter_ns())
+
+    def _nonfinite_output(self, voltages: list[float]) -> list[float]:
+        self.nonfinite_outputs += 1
+        assert self.bank is not None
+        self.bank.reset()
+        self.get_logger().error(f'non-finite controller output {list(voltages)}: controller '
+                                'states reset, zero volts published', throttle_duration_sec=1.0)
+        return _ZERO
+
+    # -- realtime: stale inputs -----------------------------------------------------------
+
+    def _answer_stale(self, stamp: Any, state: tuple[float, float, float]) -> None:
+        """Answer a state while the setpoints are stale: zero volts, or hold the last one."""
+        self.safe_cycles += 1
+        if not self.zero_on_stale:
+            assert self.latest_setpoint is not None
+            self._answer(stamp, self.latest_setpoint, state)
+            return
+        self._publish_zero(stamp)
+
+    def _publish_zero(self, stamp: Any) -> None:
+        command = self.command
+        command.header.stamp = stamp
+        command.effort = _ZERO
+        self.publisher.publish(command)
+        self.last_stamp = stamp
+
+    def _watchdog(self) -> None:
+        now = time.monotonic()
+        if self.setpoint_age.expired(now):
+            self._went_stale('setpoints', self.setpoint_age)
+        if self.state_age.expired(now):
+            # No state to answer: command zero once (the simulator holds the last command),
+            # stamped as the answer to the last state so that it is not out of order.
+            if self.last_stamp is not None:
+                self._publish_zero(self.last_stamp)
+            self._went_stale('joint states', self.state_age)
+
+    def _went_stale(self, what: str, age: Freshness) -> None:
+        self.stale_events += 1
+        if self.bank is not None and (what == 'joint states' or self.zero_on_stale):
+            self.bank.reset()  # the states no longer match the plant: restart from zero
+        action = ('zero volts' if what == 'joint states' or self.zero_on_stale
+                  else 'holding the last setpoint')
+        self.get_logger().error(
+            f'{what} stale: no good message for {age.age(time.monotonic()):.3f} s (timeout '
+            f'{age.timeout:g} s): {action}')
+        self._publish_diagnostics()
+
+    def _recovered(self, what: str) -> None:
+        self.get_logger().info(f'{what} fresh again: control resumes')
+        self._publish_diagnostics()
 
     # -- diagnostics ----------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
         summary = self.stats.summary_and_reset()
-        status = DiagnosticStatus()
-        status.name = f'{self.get_name()}: control loop'
-        status.hardware_id = 'resonant_ctrl'
-        if self.bank is None:
-            status.level, status.message = DiagnosticStatus.WARN, 'waiting for omega0'
+        stale = [name for name, age in (('setpoints', self.setpoint_age),
+                                        ('joint states', self.state_age)) if age.stale]
+        if stale:
+            level, message = DiagnosticStatus.ERROR, (
+                f'{" and ".join(stale)} stale: safe output ('
+                f'{"zero volts" if self.zero_on_stale or "joint states" in stale else "hold"})')
+        elif self.bank is None:
+            level, message = DiagnosticStatus.WARN, 'waiting for omega0'
         elif summary['cycles'] == 0:
-            status.level, status.message = DiagnosticStatus.WARN, 'no cycles in this period'
+            level, message = DiagnosticStatus.WARN, 'no cycles in this period'
         elif summary['missed'] > 0 or summary['late'] > 0:
-            status.level, status.message = DiagnosticStatus.WARN, 'late or missed cycles'
+            level, message = DiagnosticStatus.WARN, 'late or missed cycles'
         else:
-            status.level, status.message = DiagnosticStatus.OK, 'running'
-        values = dict(summary)
-        values['dropped_setpoints'] = self.dropped['setpoints']
-        values['dropped_states'] = self.dropped['states']
+            level, message = DiagnosticStatus.OK, 'running'
+        values: dict[str, Any] = dict(summary)
+        values.update(self.drops.values())
         values['rejected_parameter_changes'] = self.guard.rejected
+        values['nonfinite_outputs'] = self.nonfinite_outputs
+        if not self.lockstep:
+            values['setpoint_age_s'] = self.setpoint_age.age()
+            values['state_age_s'] = self.state_age.age()
+            values['stale_events'] = self.stale_events
+            values['safe_cycles'] = self.safe_cycles
         if self.bank is not None:
             values['omega0'] = self.bank.settings.omega0
             values['saturated_joints'] = sum(c.saturated for c in self.bank.controllers)
-        status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
-                         for k, v in values.items()]
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self.diagnostics.publish(array)
+        self.diagnostics.publish(diagnostics_array(self, 'control loop', level, message,
+                                                   values))
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the controller node."""
-    return run_node(ControllerNode, args)
+    return run_node(ControllerNode, args, 'controller', CONTROLLER)
 
 
 if __name__ == '__main__':

@@ -4,18 +4,29 @@ The IK node: tip reference to joint setpoints, and measured joints to the actual
 Subscribes ``/tip/reference`` (geometry_msgs/PointStamped) and publishes ``/joint_setpoints``
 (sensor_msgs/JointState: joint1..joint3 position, and velocity by backward difference of the
 stamped positions); subscribes ``/joint_states`` and publishes ``/tip/actual`` by forward
-kinematics. Both keep the stamp of the message they answer. An unreachable reference is dropped,
-counted and logged (throttled); the last good setpoint stays with the controller.
+kinematics for every ``tip_actual_every``-th state (10 by default: 100 Hz for plots and rviz;
+the analysis computes the tip of every state from the recorded ``/joint_states``, so the 1 kHz
+loop does not pay for a fifth stream). Both keep the stamp of the message they answer.
+
+A bad message is dropped, counted by reason on ``/diagnostics`` and logged (throttled): a
+reference that is not finite, in another frame, out of order or from the future, or that the
+arm cannot reach within its joint limits (the last good setpoint stays with the controller);
+a joint state with wrong names or lengths, non-finite values or bad stamps.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from resonant_ctrl.kinematics.arm import UnreachableError
+from resonant_ctrl.monitoring import (
+    DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    all_finite, declare_parameters, JOINT_NAMES, ParameterGuard, run_node, stamp_to_ns,
-    STREAM_QOS)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, input_qos, JOINT_NAMES,
+    ParameterGuard, run_node, stamp_to_ns, STREAM_QOS, until_shutdown)
 from resonant_ctrl.params import arm_from, IK
 from sensor_msgs.msg import JointState
 
@@ -29,41 +40,70 @@ class IkNode(Node):
         self.values = declare_parameters(self, IK)
         self.arm = arm_from(self.values)
         self.guard = ParameterGuard(self, IK, self.values, self._check)
-        self.unreachable = 0
-        self.dropped = 0
+        self.drops = DropCounter(('references', 'states'))
+        self.counts = {'references': 0, 'setpoints': 0, 'states': 0, 'tips': 0}
+        self.last_dropped = 0
+        self.good_states = 0
+        tolerance = int(round(self.values['future_tolerance'] * 1e9))
+        self.reference_gate = StampGate(tolerance, self._now_ns)
+        self.state_gate = StampGate(tolerance, self._now_ns)
+        self.frame = self.values['frame_id']
         self.previous_q = None
         self.previous_stamp = 0
         self.setpoint = JointState()
         self.setpoint.name = list(JOINT_NAMES)
         self.tip = PointStamped()
-        self.tip.header.frame_id = self.values['frame_id']
+        self.tip.header.frame_id = self.frame
         self.setpoint_publisher = self.create_publisher(JointState, 'joint_setpoints',
                                                         STREAM_QOS)
         self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', STREAM_QOS)
-        self.create_subscription(PointStamped, 'tip/reference', self._on_reference, STREAM_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_state, STREAM_QOS)
+        self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                 DIAGNOSTICS_QOS)
+        qos = input_qos(self.values['mode'])
+        self.create_subscription(PointStamped, 'tip/reference', self._on_reference, qos)
+        self.create_subscription(JointState, 'joint_states', self._on_state, qos)
+        self.create_timer(self.values['diagnostics_period'],
+                          until_shutdown(self, self._publish_diagnostics))
         arm = self.arm
         self.get_logger().info(
             f'arm d1={arm.base_height} l2={arm.upper_arm} l3={arm.forearm} m, elbow '
             f'{self.values["arm.elbow"]}: reach {arm.reach_min:g} to {arm.reach_max:g} m')
 
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
     def _check(self, values: dict) -> None:
         self.arm = arm_from(values)  # raises ValueError naming the field
         self.previous_q = None
 
+    def _drop(self, input_name: str, reason: str, what: str = '') -> None:
+        self.drops.add(input_name, reason)
+        self.get_logger().error(
+            f'dropped {input_name[:-1]} ({reason}){": " + what if what else ""}; '
+            f'{self.drops.total(input_name)} so far', throttle_duration_sec=1.0)
+
     def _on_reference(self, msg: PointStamped) -> None:
+        self.counts['references'] += 1
         p = msg.point
         point = (p.x, p.y, p.z)
-        if not all_finite(point):
-            self.dropped += 1
+        problem = point_problem(point)
+        if problem:
+            self._drop('references', problem, f'point {point}')
+            return
+        frame = msg.header.frame_id
+        if frame and frame != self.frame:
+            self._drop('references', 'frame', f'frame {frame!r}, expected {self.frame!r}')
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        problem = self.reference_gate.check(stamp)
+        if problem:
+            self._drop('references', problem, f'stamp {stamp} ns')
             return
         try:
             q = self.arm.inverse(point, elbow=self.values['arm.elbow'], q_prev=self.previous_q)
         except UnreachableError as error:
-            self.unreachable += 1
-            self.get_logger().error(f'dropped reference: {error}', throttle_duration_sec=1.0)
+            self._drop('references', 'unreachable', str(error))
             return
-        stamp = stamp_to_ns(msg.header.stamp)
         q = (float(q[0]), float(q[1]), float(q[2]))
         previous = self.previous_q
         setpoint = self.setpoint
@@ -75,24 +115,49 @@ class IkNode(Node):
         setpoint.header.stamp = msg.header.stamp
         setpoint.position = q
         self.setpoint_publisher.publish(setpoint)
+        self.counts['setpoints'] += 1
         self.previous_q = q
         self.previous_stamp = stamp
 
     def _on_state(self, msg: JointState) -> None:
-        positions = msg.position
-        if len(positions) != 3 or not all_finite(positions):
-            self.dropped += 1
+        self.counts['states'] += 1
+        positions = joint_positions(msg.name, msg.position)
+        if positions is None:
+            self._drop('states', joint_problem(msg.name, msg.position) or 'range')
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        problem = self.state_gate.check(stamp)
+        if problem:
+            self._drop('states', problem, f'stamp {stamp} ns')
+            return
+        self.good_states += 1
+        every = self.values['tip_actual_every']
+        if not every or (self.good_states - 1) % every:
             return
         x, y, z = self.arm.forward(positions)
         tip = self.tip
         tip.header.stamp = msg.header.stamp
         tip.point.x, tip.point.y, tip.point.z = float(x), float(y), float(z)
         self.tip_publisher.publish(tip)
+        self.counts['tips'] += 1
+
+    def _publish_diagnostics(self) -> None:
+        dropped = self.drops.total()
+        new, self.last_dropped = dropped - self.last_dropped, dropped
+        if new:
+            level, message = DiagnosticStatus.WARN, f'{new} messages dropped in this period'
+        else:
+            level, message = DiagnosticStatus.OK, 'running'
+        values: dict[str, Any] = {f'{key}_in' if key in ('references', 'states') else
+                                  f'{key}_out': count for key, count in self.counts.items()}
+        values.update(self.drops.values())
+        values['rejected_parameter_changes'] = self.guard.rejected
+        self.diagnostics.publish(diagnostics_array(self, 'kinematics', level, message, values))
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the IK node."""
-    return run_node(IkNode, args)
+    return run_node(IkNode, args, 'ik', IK)
 
 
 if __name__ == '__main__':

@@ -9,7 +9,14 @@ when the command stamped ``k ts`` has arrived, so a run is deterministic. It wai
 subscribers before step 0 and gives up, naming the topic and the step, after ``timeout``.
 
 ``realtime``: a wall-clock timer steps at ``1/ts`` with the latest command held (zero-order
-hold); commands that did not answer the previous state in time are counted as late.
+hold); commands that did not answer the previous state in time are counted as late. Like an
+amplifier with a watchdog, the simulator applies zero volts when no valid command has arrived
+for ``command_timeout`` (the controller died or hangs), reports ERROR, and takes commands
+again as soon as they return.
+
+A command with wrong names or lengths, non-finite or absurd (beyond ±1000 V) voltages, or a
+stamp out of order or from the future (lockstep: not the current step) is dropped and counted
+by reason on ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -17,13 +24,17 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy
 from rclpy.node import Node
+from resonant_ctrl.config import start_joint_positions
+from resonant_ctrl.monitoring import (
+    DropCounter, Freshness, joint_positions, joint_problem, point_problem, StampGate,
+    VALUE_LIMIT)
 from resonant_ctrl.nodes.common import (
-    all_finite, declare_parameters, DIAGNOSTICS_QOS, JOINT_NAMES, ParameterGuard, run_node,
-    set_stamp, stamp_to_ns, STREAM_QOS)
-from resonant_ctrl.params import arm_from, ellipse_from, JOINTS, MOTOR_SIM
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, input_qos, JOINT_NAMES,
+    ParameterGuard, run_node, set_stamp, stamp_to_ns, STREAM_QOS, until_shutdown)
+from resonant_ctrl.params import JOINTS, MOTOR_SIM
 from resonant_ctrl.sim.motor import MotorBank, MotorModel
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -33,12 +44,26 @@ EXIT_TIMEOUT = 3
 
 def initial_joint_positions(values: dict[str, Any]) -> list[float]:
     """Return the start joint angles: the reference's start (by IK) unless configured."""
-    if values['use_initial_positions']:
-        start = list(values['initial_positions'])
-    else:
-        ellipse, arm = ellipse_from(values), arm_from(values)
-        start = list(arm.inverse(ellipse.state(0.0).position, elbow=values['arm.elbow']))
-    return [q + offset for q, offset in zip(start, values['initial_offset'])]
+    return start_joint_positions(values)
+
+
+def command_voltages(names: Any, effort: Any) -> tuple[float, float, float] | None:
+    """Return the voltages of a command in joint order (names may be empty), or None."""
+    if len(names) == 0:
+        if len(effort) == 3:
+            a, b, c = effort[0], effort[1], effort[2]
+            if (-VALUE_LIMIT <= a <= VALUE_LIMIT and -VALUE_LIMIT <= b <= VALUE_LIMIT
+                    and -VALUE_LIMIT <= c <= VALUE_LIMIT):
+                return (a, b, c)
+        return None
+    return joint_positions(names, effort)
+
+
+def command_problem(names: Any, effort: Any) -> str:
+    """Return why :func:`command_voltages` rejects a command."""
+    if len(names) == 0:
+        return 'length' if len(effort) != 3 else (point_problem(effort) or 'range')
+    return joint_problem(names, effort) or 'range'
 
 
 def motor_bank(values: dict[str, Any]) -> MotorBank:
@@ -72,14 +97,20 @@ class MotorSimNode(Node):
         self.answered = True
         self.late = 0
         self.stale = 0
-        self.dropped = 0
+        self.drops = DropCounter(('commands',))
+        self.gate = StampGate(int(round(self.values['future_tolerance'] * 1e9)),
+                              lambda: self.get_clock().now().nanoseconds)
+        timeout = self.values['command_timeout']
+        self.command_age = Freshness(timeout, time.monotonic) if timeout > 0 else None
+        self.command_timeouts = 0
         self.state = JointState()
         self.state.name = list(JOINT_NAMES)
         self.clock_msg = Clock()
         self.state_publisher = self.create_publisher(JointState, 'joint_states', STREAM_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, 'motor_commands', self._on_command, STREAM_QOS)
+        self.create_subscription(JointState, 'motor_commands', self._on_command,
+                                 input_qos(self.values['mode']))
         self.wall_start = time.monotonic()
         self.last_progress = self.wall_start
         if self.lockstep:
@@ -88,8 +119,12 @@ class MotorSimNode(Node):
             self.waiting_since = time.monotonic()
             self.create_timer(0.02, self._lockstep_watchdog)
         else:
-            self.create_timer(self.values['ts'], self._realtime_tick)
-            self.create_timer(1.0, self._publish_diagnostics)
+            self.create_timer(self.values['ts'], until_shutdown(self, self._realtime_tick))
+            if self.command_age is not None:
+                self.create_timer(min(timeout / 4.0, 0.05),
+                                  until_shutdown(self, self._command_watchdog))
+        self.create_timer(self.values['diagnostics_period'],
+                          until_shutdown(self, self._publish_diagnostics))
         self.get_logger().info(
             f'{self.values["mode"]} simulation, ts={self.values["ts"]} s, '
             f'{self.total_steps or "unlimited"} steps, start q={self.motors_positions()}')
@@ -151,20 +186,34 @@ class MotorSimNode(Node):
         self.exit_code = EXIT_TIMEOUT
         rclpy.try_shutdown()
 
+    def _drop(self, reason: str, what: str = '') -> None:
+        self.drops.add('commands', reason)
+        self.get_logger().warning(
+            f'dropped motor command ({reason}){": " + what if what else ""}; '
+            f'{self.drops.total()} so far', throttle_duration_sec=1.0)
+
     def _on_command(self, msg: JointState) -> None:
-        effort = msg.effort
-        if len(effort) != 3 or not all_finite(effort) or (
-                list(msg.name) != JOINT_NAMES and len(msg.name) != 0):
-            self.dropped += 1
+        effort = command_voltages(msg.name, msg.effort)
+        if effort is None:
+            self._drop(command_problem(msg.name, msg.effort))
             return
         stamp = stamp_to_ns(msg.header.stamp)
         if not self.lockstep:
+            problem = self.gate.check(stamp)
+            if problem:
+                self._drop(problem, f'stamp {stamp} ns')
+                return
             self.voltages = [effort[0], effort[1], effort[2]]
+            if self.command_age is not None and self.command_age.seen(time.monotonic()):
+                self.get_logger().info('motor commands are back: applying them')
+                self._publish_diagnostics()
             if stamp == self.step * self.ts_ns + self.realtime_origin_ns():
                 self.answered = True
             return
         if stamp != self.step * self.ts_ns or not self.started:
             self.stale += 1
+            self.drops.add('commands', 'out_of_order' if stamp < self.step * self.ts_ns
+                           else 'future')
             return
         self.motors.step(effort)
         self.step += 1
@@ -181,7 +230,7 @@ class MotorSimNode(Node):
         self.get_logger().info(
             f'finished: {self.step} steps, sim_time={sim:.3f} s, wall={wall:.3f} s, '
             f'rtf={sim / max(wall, 1e-9):.3f}, stale_commands={self.stale}, '
-            f'dropped_commands={self.dropped}')
+            f'dropped_commands={self.drops.total()}')
         rclpy.try_shutdown()
 
     # -- realtime -------------------------------------------------------------------------
@@ -207,24 +256,37 @@ class MotorSimNode(Node):
         self._publish_state(self._origin_ns + self.step * self.ts_ns)
         self._progress()
 
+    def _command_watchdog(self) -> None:
+        age = self.command_age
+        assert age is not None
+        if age.expired(time.monotonic()):
+            self.command_timeouts += 1
+            self.voltages = [0.0, 0.0, 0.0]
+            self.get_logger().error(
+                f'no valid {self.resolve_topic_name("motor_commands")} for '
+                f'{age.age():.3f} s (command_timeout {age.timeout:g} s): zero volts applied')
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
-        status = DiagnosticStatus()
-        status.name = f'{self.get_name()}: simulation'
-        status.hardware_id = 'resonant_ctrl'
-        status.level = DiagnosticStatus.OK if self.late == 0 else DiagnosticStatus.WARN
-        status.message = 'running' if self.late == 0 else 'late commands'
-        values = {'steps': self.step, 'late_commands': self.late, 'stale_commands': self.stale,
-                  'dropped_commands': self.dropped}
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self.diagnostics.publish(array)
+        if self.command_age is not None and self.command_age.stale:
+            level, message = DiagnosticStatus.ERROR, 'no motor commands: zero volts applied'
+        elif self.late:
+            level, message = DiagnosticStatus.WARN, 'late commands'
+        else:
+            level, message = DiagnosticStatus.OK, 'running'
+        values: dict[str, Any] = {
+            'steps': self.step, 'late_commands': self.late, 'stale_commands': self.stale}
+        values.update(self.drops.values())
+        values['voltages'] = ' '.join(f'{v:.6g}' for v in self.voltages)
+        if self.command_age is not None:
+            values['command_age_s'] = self.command_age.age()
+            values['command_timeouts'] = self.command_timeouts
+        self.diagnostics.publish(diagnostics_array(self, 'simulation', level, message, values))
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the motor simulator node."""
-    return run_node(MotorSimNode, args)
+    return run_node(MotorSimNode, args, 'motor_sim', MOTOR_SIM)
 
 
 if __name__ == '__main__':

@@ -6,19 +6,24 @@ fundamental ω0 = 2π/period on the latched ``/trajectory/omega0`` (std_msgs/Flo
 
 In lockstep mode the references follow ``/clock``: each tick ``t`` releases the references
 stamped up to ``t + lookahead_steps / rate`` (each evaluated at its stamp), so that the
-setpoints are already at the controller when the simulator's state arrives. In realtime mode
-a wall-clock timer publishes at ``rate``, evaluated at the time since the node started.
+setpoints are already at the controller when the simulator's state arrives. A clock that goes
+back restarts the references from there; one that jumps further ahead than the references
+a tick can release (``lookahead_steps`` + 1000 steps) is not caught up reference by reference
+but resynchronised (counted as ``clock_jumps``), so a bad ``/clock`` cannot flood the graph.
+In realtime mode a wall-clock timer publishes at ``rate``, evaluated at the time since the
+node started. The counts are on ``/diagnostics``.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from resonant_ctrl.nodes.common import (
-    declare_parameters, LATCHED_QOS, ParameterGuard, run_node, set_stamp, stamp_to_ns,
-    STREAM_QOS)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, LATCHED_QOS, ParameterGuard,
+    run_node, set_stamp, stamp_to_ns, STREAM_QOS, until_shutdown)
 from resonant_ctrl.params import ellipse_from, TRAJECTORY
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
@@ -42,11 +47,19 @@ class TrajectoryNode(Node):
         self.step_ns = int(round(1e9 / self.values['rate']))
         self.next_ns: int | None = None
         self.end_ns = int(round(self.values['duration'] * 1e9))
+        self.published = 0
+        self.clock_restarts = 0
+        self.clock_jumps = 0
+        self.max_catch_up = self.values['lookahead_steps'] + 1000
+        self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                 DIAGNOSTICS_QOS)
+        self.create_timer(self.values['diagnostics_period'],
+                          until_shutdown(self, self._publish_diagnostics))
         if self.values['mode'] == 'lockstep':
             self.create_subscription(Clock, '/clock', self._on_clock, STREAM_QOS)
         else:
             self.origin_ns = self.get_clock().now().nanoseconds
-            self.create_timer(1.0 / self.values['rate'], self._on_timer)
+            self.create_timer(1.0 / self.values['rate'], until_shutdown(self, self._on_timer))
         self.get_logger().info(
             f'ellipse a={self.ellipse.a} b={self.ellipse.b} m at {self.ellipse.center}, '
             f'speed {self.ellipse.speed} m/s: period {self.ellipse.period:.6f} s, '
@@ -69,12 +82,26 @@ class TrajectoryNode(Node):
         set_stamp(point.header.stamp, stamp_ns)
         point.point.x, point.point.y, point.point.z = state.position
         self.publisher.publish(point)
+        self.published += 1
 
     def _on_clock(self, msg: Clock) -> None:
         now_ns = stamp_to_ns(msg.clock)
         if self.next_ns is None or now_ns < self.next_ns - (
                 self.values['lookahead_steps'] + 1) * self.step_ns:
+            if self.next_ns is not None:
+                self.clock_restarts += 1
+                self.get_logger().warning(f'/clock went back to {now_ns} ns: the references '
+                                          'restart from there')
             self.next_ns = now_ns  # first tick, or the clock went back: restart from here
+            self.previous = None
+        elif now_ns - self.next_ns > self.max_catch_up * self.step_ns and (
+                not self.end_ns or self.next_ns < self.end_ns):
+            self.clock_jumps += 1
+            self.get_logger().error(
+                f'/clock jumped ahead to {now_ns} ns, {(now_ns - self.next_ns) * 1e-9:.3f} s '
+                'past the next reference: resynchronised there', throttle_duration_sec=1.0)
+            self.next_ns = now_ns
+            self.previous = None
         last_ns = now_ns + self.values['lookahead_steps'] * self.step_ns
         if self.end_ns:
             last_ns = min(last_ns, self.end_ns - 1)
@@ -86,10 +113,19 @@ class TrajectoryNode(Node):
         now = self.get_clock().now().nanoseconds
         self._publish(now, (now - self.origin_ns) * 1e-9)
 
+    def _publish_diagnostics(self) -> None:
+        level, message = DiagnosticStatus.OK, 'publishing'
+        if self.clock_jumps:
+            level, message = DiagnosticStatus.WARN, f'{self.clock_jumps} /clock jumps'
+        values = {'references_out': self.published, 'clock_restarts': self.clock_restarts,
+                  'clock_jumps': self.clock_jumps, 'omega0': self.ellipse.omega0,
+                  'rejected_parameter_changes': self.guard.rejected}
+        self.diagnostics.publish(diagnostics_array(self, 'reference', level, message, values))
+
 
 def main(args: list[str] | None = None) -> int:
     """Run the trajectory node."""
-    return run_node(TrajectoryNode, args)
+    return run_node(TrajectoryNode, args, 'trajectory', TRAJECTORY)
 
 
 if __name__ == '__main__':
