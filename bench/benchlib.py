@@ -385,14 +385,14 @@ def run_pingpong(mode: str, count: int, domain_id: int, executor: str = 'events'
     import tempfile
     env = ros_env(domain_id, **(env or {}))
     script = str(BENCH / 'pingpong.py')
-    options = ['--executor', executor, '--qos', qos]
+    options = ['--executor', executor, '--qos', qos, '--mode', mode]  # the mode sets the QoS
     if timeout is None:
         timeout = 60.0 + count * period * 3
     with tempfile.TemporaryDirectory(prefix='bench_pingpong_') as work:
         out = Path(work) / 'ping.json'
         pong = subprocess.Popen([PYTHON, script, 'pong'] + options, env=env,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
-        ping = subprocess.Popen([PYTHON, script, 'ping', '--mode', mode, '--count', str(count),
+        ping = subprocess.Popen([PYTHON, script, 'ping', '--count', str(count),
                                  '--period', str(period), '--out', str(out), '--timer', timer]
                                 + options,
                                 env=env, stdin=subprocess.DEVNULL,

@@ -8,8 +8,9 @@ The middleware floor: a bare two-process rclpy ping-pong of JointState messages.
 Both sides are what the graph's nodes are, minus the work: the same message type
 (sensor_msgs/JointState, three names; the ping carries position and velocity as
 ``/joint_states``, the answer ``effort`` as ``/motor_commands``), the same QoS
-(``resonant_ctrl.nodes.common.STREAM_QOS``: reliable, keep last 1000, transient local) and the
-same executor loop (``run_node``: EventsExecutor, ``spin_once(timeout_sec=0.2)``).
+(``resonant_ctrl.nodes.common.stream_qos(mode)``: best effort and volatile in realtime,
+reliable and transient local in lockstep) and the same executor loop (``run_node``:
+EventsExecutor, ``spin_once(timeout_sec=0.2)``).
 
 ``realtime``: the ping publishes state k on a wall-clock timer of ``period`` (as ``motor_sim``
 does) and records the tick time, the publish time and the time the answer k arrives; a cycle is
@@ -35,11 +36,12 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 import rclpy.utilities
 from resonant_ctrl.nodes.common import (
-    JOINT_NAMES, run_node, set_stamp, stamp_to_ns, STREAM_QOS)
+    JOINT_NAMES, run_node, set_stamp, stamp_to_ns, STREAM_QOS, stream_qos)
 from sensor_msgs.msg import JointState
 
 
-#: QoS choices (``stream`` is the graph's); the others are for comparison only.
+#: QoS choices (``stream`` is the graph's in the mode: ``stream_qos(mode)``); the others are for
+#: comparison only.
 QOS = {
     'stream': STREAM_QOS,
     'volatile': QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -235,13 +237,14 @@ def main(argv: list[str] | None = None) -> int:
                         help='events: run_node as the graph (default); single: '
                              'SingleThreadedExecutor in the same loop (comparison)')
     parser.add_argument('--qos', choices=sorted(QOS), default='stream',
-                        help='stream: STREAM_QOS as the graph (default); volatile: the same '
-                             'but volatile; best_effort: best effort, volatile, depth 10')
+                        help="stream: the graph's QoS in the mode (default: stream_qos, "
+                             'best effort in realtime); volatile: STREAM_QOS but volatile; '
+                             'best_effort: best effort, volatile, depth 10')
     parser.add_argument('--timer', choices=('executor', 'thread'), default='executor',
                         help='realtime ping: the executor timer as motor_sim (default), or a '
                              'thread sleeping to absolute deadlines (comparison)')
     args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    qos = QOS[args.qos]
+    qos = stream_qos(args.mode) if args.qos == 'stream' else QOS[args.qos]
     runner = run_node if args.executor == 'events' else functools.partial(
         run_other, executor=args.executor)
     if args.role in ('pong', 'sink'):

@@ -30,6 +30,7 @@ controller:
     omega0: 0.0               # rad/s; 0 = from /trajectory/omega0
     ts: 0.001                 # s
     method: tustin_prewarp
+    harmonics: 1              # resonant pairs at k omega0, k = 1..H (1 = paper, max 2)
     anti_windup: back_calculation
     diagnostics_period: 1.0   # s
 

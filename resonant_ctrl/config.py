@@ -234,7 +234,7 @@ def bank_settings(values: dict[str, Any], omega0: float) -> Any:
                                  lam=values[f'{j}.lambda'],
                                  voltage_limit=values[f'{j}.voltage_limit']) for j in JOINTS),
         omega0=omega0, ts=values['ts'], method=values['method'],
-        anti_windup=values['anti_windup'])
+        anti_windup=values['anti_windup'], harmonics=values['harmonics'])
 
 
 def check_path(ellipse: Any, arm: Any, elbow: str, step: float, duration: float = 0.0) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import math
 from typing import Any, Sequence
 
+from resonant_ctrl.controller.design import MAX_HARMONICS
 from resonant_ctrl.controller.discrete import ANTI_WINDUP_MODES
 from resonant_ctrl.controller.discretize import METHODS
 from resonant_ctrl.controller.plant import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
@@ -228,6 +229,9 @@ CONTROLLER = [MODE] + _joint_plant_specs() + [
               'rad/s', low=0.0, high=1000.0),
     ParamSpec('ts', 1e-3, 'controller sample time', 's', low=1e-5, high=0.1, read_only=True),
     ParamSpec('method', 'tustin_prewarp', 'discretisation method', choices=METHODS),
+    ParamSpec('harmonics', 1, 'number of resonant pairs, at k omega0 for k = 1..H: 1 = the '
+              "paper's controller, 2 also rejects the second harmonic of the joint references "
+              '(docs/design.md)', low=1, high=MAX_HARMONICS),
     ParamSpec('anti_windup', 'back_calculation', 'anti-windup scheme',
               choices=ANTI_WINDUP_MODES),
     ParamSpec('diagnostics_period', 1.0, 'period of the /diagnostics statistics', 's',

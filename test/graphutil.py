@@ -1,20 +1,94 @@
-"""Helpers of the graph tests: run the real command-line tools in their own ROS domain."""
+"""
+Helpers of the graph tests: run the real command-line tools in their own ROS domain.
 
+Domain ids are leased with an exclusive lock file per id (:func:`lease_domain`, also what
+``rosutil.ros_domain`` uses), so that concurrent test runs on this host never share one:
+:func:`domain_id` leases in 150..189 until the end of the current test (``conftest.py``), or of
+the process when called outside a test (e.g. from a class-scoped fixture).
+"""
+
+from contextlib import contextmanager, ExitStack
+import fcntl
 import itertools
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+from typing import Iterator, Optional
 
 ROOT = Path(__file__).resolve().parents[1]
-_DOMAINS = itertools.count(150 + os.getpid() % 40)
+#: The ids :func:`domain_id` leases (rosutil.py: 100..140, bench/: 210 and up; never 0).
+DOMAIN_LOW, DOMAIN_HIGH = 150, 189
+#: One directory for the lock files of every session on this host (not $TMPDIR, which can
+#: differ between sessions).
+LOCK_DIR = Path('/tmp') if os.path.isdir('/tmp') else Path(tempfile.gettempdir())
+
+_lease_counter = itertools.count()
+_process_leases = ExitStack()  # released when the process exits
+_test_leases: Optional[ExitStack] = None
+
+
+@contextmanager
+def lease_domain(low: int, high: int) -> Iterator[int]:
+    """
+    Lease a ``ROS_DOMAIN_ID`` in ``low..high`` that no other process holds, for the block.
+
+    Each id has a lock file in :data:`LOCK_DIR`, held with an exclusive ``flock`` (released
+    by the kernel if the process dies). The search starts at an offset from the pid, so that
+    concurrent runs rarely probe the same ids.
+
+    Raises
+    ------
+    ValueError
+        If the range is not within 1..232.
+    RuntimeError
+        If every id of the range is leased.
+
+    """
+    if not 1 <= low <= high <= 232:
+        raise ValueError(f'domain ids must be within 1..232, got {low}..{high}')
+    span = high - low + 1
+    start = (os.getpid() * 7 + next(_lease_counter) * 13) % span
+    for i in range(span):
+        domain = low + (start + i) % span
+        try:
+            handle = open(LOCK_DIR / f'resonant_ctrl_ros_domain_{domain}.lock', 'a')
+        except OSError:  # another user's lock file
+            continue
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        try:
+            yield domain
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    raise RuntimeError(f'no free ROS domain id in {low}..{high}')
 
 
 def domain_id() -> int:
-    """Return a ROS_DOMAIN_ID no other test of this process uses."""
-    return next(_DOMAINS)
+    """Lease a ROS_DOMAIN_ID for the rest of the current test (of the process outside one)."""
+    leases = _test_leases if _test_leases is not None else _process_leases
+    return leases.enter_context(lease_domain(DOMAIN_LOW, DOMAIN_HIGH))
+
+
+@contextmanager
+def leases_per_test() -> Iterator[None]:
+    """Release the domain ids :func:`domain_id` leases inside the block at its end."""
+    global _test_leases
+    previous = _test_leases
+    with ExitStack() as leases:
+        _test_leases = leases
+        try:
+            yield
+        finally:
+            _test_leases = previous
 
 
 def ros_env(domain: int) -> dict:

@@ -2,7 +2,8 @@
 Helpers for tests with real ROS 2 processes: an own domain id, start, wait for output, stop.
 
 Each test leases a ``ROS_DOMAIN_ID`` between 100 and 140 with an exclusive lock file (so that
-parallel test runs on this machine never share one) and starts its processes with it, with
+parallel test runs on this machine never share one; ``graphutil.lease_domain``, shared with the
+graph tests) and starts its processes with it, with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. The processes write their output to files (no pipe
 that could fill up).
 
@@ -16,19 +17,17 @@ from __future__ import annotations
 
 import argparse
 from contextlib import contextmanager
-import fcntl
-import itertools
 import json
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from typing import Iterator
 
 from geometry_msgs.msg import PointStamped
+from graphutil import lease_domain
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -44,30 +43,12 @@ STREAM_TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState',
                  '/tip/actual': 'geometry_msgs/msg/PointStamped'}
 LATCHED_TOPIC = '/trajectory/omega0'
 
-_lease_counter = itertools.count()
-
 
 @contextmanager
 def ros_domain() -> Iterator[int]:
     """Lease a free ``ROS_DOMAIN_ID`` in 100..140 for the duration of the block."""
-    span = DOMAIN_HIGH - DOMAIN_LOW + 1
-    start = (os.getpid() * 7 + next(_lease_counter) * 13) % span
-    for i in range(span):
-        domain = DOMAIN_LOW + (start + i) % span
-        handle = open(Path(tempfile.gettempdir()) / f'resonant_ctrl_ros_domain_{domain}.lock',
-                      'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        try:
-            yield domain
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-            handle.close()
-        return
-    raise RuntimeError(f'no free ROS domain id in {DOMAIN_LOW}..{DOMAIN_HIGH}')
+    with lease_domain(DOMAIN_LOW, DOMAIN_HIGH) as domain:
+        yield domain
 
 
 def ros_env(domain: int) -> dict[str, str]:

@@ -103,6 +103,8 @@ def test_realtime_mode_runs_and_reports_statistics(tmp_path):
     result = resonant_ctrl('run', '--mode', 'realtime', '--loops', 2, '--bag', bag,
                            '--no-analysis', timeout=120)
     assert 'finished:' in result.stdout
+    # The controller is stopped before its watchdog finds the simulator gone.
+    assert 'joint states stale' not in result.stdout
     reader = BagReader(bag)
     assert reader.topics['/joint_states'].count > 5000
     # How many cycles are answered in time is a benchmark figure (bench/), not a test.

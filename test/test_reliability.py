@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
@@ -30,6 +31,7 @@ from resonant_ctrl.bag.reader import BagReader
 from resonant_ctrl.config import bank_settings, effective_values, load_params_file
 from resonant_ctrl.controller.bank import ControllerBank
 from resonant_ctrl.kinematics.arm import ArmGeometry
+from resonant_ctrl.nodes.common import REALTIME_STREAM_QOS
 from resonant_ctrl.nodes.motor_sim import motor_bank
 from resonant_ctrl.sim.closed_loop import simulate_config
 from rosgraph_msgs.msg import Clock
@@ -583,7 +585,7 @@ class RealtimeGraph:
         self.domain = domain
         self.probe = probe
         self.processes = {}
-        probe.listen('/motor_commands', JointState)
+        probe.listen('/motor_commands', JointState, REALTIME_STREAM_QOS)  # best effort
         probe.listen('/diagnostics', DiagnosticArray, DIAGNOSTICS_QOS)
         for name in REALTIME:
             self.start(name)
@@ -702,6 +704,40 @@ class TestRealtimeStaleAndRestarts:
         probe.until(lambda: graph.level('motor_sim: simulation', diagnostics) in (0, 1),
                     'the simulator to take commands again')
         assert values_of(probe.status('motor_sim: simulation', diagnostics))['voltages'] != '0 0 0'
+
+
+def test_controller_warns_not_errs_when_the_joint_states_publisher_leaves():
+    # The end of a simulation: its publisher goes away with it (a killed one stays for the
+    # DDS lease and gives the ERROR, as in TestRealtimeStaleAndRestarts).
+    domain = domain_id()
+    controller = start_node('controller', *REALTIME['controller'], domain=domain)
+    try:
+        with probe_in(domain) as probe:
+            omega0 = probe.publisher('/trajectory/omega0', Float64)
+            setpoints = probe.publisher('/joint_setpoints', JointState)
+            states = probe.publisher('/joint_states', JointState)
+            probe.until(lambda: omega0.get_subscription_count() and
+                        setpoints.get_subscription_count() and states.get_subscription_count(),
+                        'the controller to subscribe')
+            omega0.publish(Float64(data=1.3))
+
+            def publish(seconds, with_states):
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    now = time.time_ns()
+                    setpoints.publish(joint_state(now, (0.9, 0.6, -1.5)))
+                    if with_states:
+                        states.publish(joint_state(now, (0.9, 0.6, -1.5)))
+                    probe.spin(0.005)
+            publish(1.0, True)
+            probe.node.destroy_publisher(states)
+            publish(1.5, False)  # fresh setpoints: only the joint states end
+        lines = wait_for_line(controller, 'joint states stale', timeout=30)
+    finally:
+        stop(controller)
+    output = ''.join(lines)
+    assert 'zero volts (no publisher left)' in lines[-1] and '[WARN]' in lines[-1], output
+    assert '[ERROR]' not in output, output
 
 
 def call(probe, service_type, name, request):
@@ -910,6 +946,36 @@ def test_run_reports_a_dead_node_stops_the_rest_and_keeps_the_bag(victim, tmp_pa
                for v in m.effort)
 
 
+def test_run_stops_the_controller_when_the_simulator_says_finished(tmp_path):
+    # Its process takes a while to exit (here 2 s): the controller must not wait for that,
+    # or its watchdog (stale_timeout 0.2 s) reports the joint states stale at every end.
+    import io
+    from resonant_ctrl.graph.plan import GraphPlan, NodeLaunch
+    from resonant_ctrl.graph.supervisor import Supervisor
+    node = ('import signal, sys, time\n'
+            'def done(*_):\n'
+            '    open(sys.argv[1], "w").write(repr(time.time()))\n'
+            '    sys.exit(0)\n'
+            'signal.signal(signal.SIGINT, done)\n'
+            'print("up", flush=True)\n'
+            'time.sleep(60)\n')
+    sim = ('import sys, time\n'
+           'time.sleep(1.0)\n'
+           'print("[INFO] finished: 1000 steps, sim_time=1.000 s, wall=1.0 s", flush=True)\n'
+           'time.sleep(2.0)\n'
+           'open(sys.argv[1], "w").write(repr(time.time()))\n')
+    names = ('trajectory', 'ik', 'controller', 'motor_sim')
+    nodes = [NodeLaunch(name, [sys.executable, '-c', sim if name == 'motor_sim' else node,
+                               str(tmp_path / name)], dict(os.environ)) for name in names]
+    plan = GraphPlan(nodes=nodes, params_file=tmp_path / 'params.yaml', parameters={},
+                     period=1.0, loops=1, duration=1.0, mode='realtime', bag=None)
+    out = io.StringIO()
+    assert Supervisor(plan, out).run() == 0, out.getvalue()
+    stopped = {name: float((tmp_path / name).read_text()) for name in names}
+    assert stopped['controller'] < stopped['motor_sim'] - 1.0, out.getvalue()
+    assert 'did not' not in out.getvalue() and 'FAILED' not in out.getvalue()
+
+
 def test_node_environment_keeps_discovery_on_this_host_by_default(monkeypatch):
     from resonant_ctrl.graph.plan import node_environment
     monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
@@ -924,6 +990,42 @@ def test_node_environment_keeps_discovery_on_this_host_by_default(monkeypatch):
     launch = (ROOT / 'launch' / 'tracking.launch.py').read_text()
     assert "SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE'" in launch
     assert "default_value='LOCALHOST'" in launch
+
+
+def test_launch_file_takes_a_domain_id_as_run_does():
+    # launch and launch_ros are not installed here: check the source and its own function.
+    import ast
+    launch = (ROOT / 'launch' / 'tracking.launch.py').read_text()
+    compile(launch, 'tracking.launch.py', 'exec')
+    assert "DeclareLaunchArgument('domain_id'" in launch
+    assert "EnvironmentVariable('ROS_DOMAIN_ID',\n" in launch and "default_value='0')" in launch
+    assert 'domain_id=_domain_id(' in launch and 'additional_env=' in launch
+    tree = ast.parse(launch)
+    function = next(n for n in tree.body if getattr(n, 'name', '') == '_domain_id')
+    scope = {}
+    exec(compile(ast.Module(body=[function], type_ignores=[]), 'launch', 'exec'), scope)
+    assert [scope['_domain_id'](text) for text in ('42', ' 7 ', '', '0', '232')] == [
+        42, 7, 0, 0, 232]
+    for bad in ('233', '-1', 'x'):
+        with pytest.raises(ValueError, match='domain_id must be 0..232'):
+            scope['_domain_id'](bad)
+
+
+def test_domain_ids_are_leased_until_the_test_ends():
+    from graphutil import DOMAIN_HIGH, DOMAIN_LOW, lease_domain, leases_per_test
+    with leases_per_test():
+        domain = domain_id()
+        assert DOMAIN_LOW <= domain <= DOMAIN_HIGH
+        # A lock per open file: another lease, in this process or any other, cannot take it.
+        with pytest.raises(RuntimeError, match=f'no free ROS domain id in {domain}..{domain}'):
+            with lease_domain(domain, domain):
+                pass
+        assert domain_id() != domain
+    with lease_domain(domain, domain) as again:  # released with the block
+        assert again == domain
+    with pytest.raises(ValueError, match='within 1..232'):
+        with lease_domain(0, 10):
+            pass
 
 
 def test_run_refuses_a_domain_id_out_of_range():
@@ -987,6 +1089,49 @@ def test_bag_writer_reports_an_unwritable_path():
     from resonant_ctrl.bag.writer import BagWriteError, BagWriter
     with pytest.raises(BagWriteError, match='cannot create bag directory /proc/x/bag'):
         BagWriter('/proc/x/bag')
+
+
+def test_bag_writer_stops_at_a_full_disk_and_keeps_what_it_wrote(tmp_path):
+    from rclpy.serialization import serialize_message
+    from resonant_ctrl.bag.writer import BagWriteError, BagWriter
+    messages = [serialize_message(joint_state(k * 1_000_000, [k + i for i in range(120)]))
+                for k in range(1000)]  # about 1 KiB each: 1 MiB against 256 KiB
+    with tmpfs(tmp_path / 'tiny', 'size=256k') as folder:
+        bag = folder / 'bag'
+        writer = BagWriter(bag, compression='none', chunk_size=16 * 1024)
+        compressed = []
+        compress = writer._compress
+        writer._compress = lambda raw: compressed.append(len(raw)) or compress(raw)
+        writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        errors = []
+        for k, data in enumerate(messages):
+            try:
+                writer.write('/joint_states', data, k * 1_000_000)
+            except BagWriteError as error:
+                errors.append((k, error, len(compressed)))
+        assert len(errors) == 1, 'the error is raised once, when the write fails'
+        failed_at, error, compressions = errors[0]
+        assert f'cannot write {bag}/bag_0.mcap: No space left on device' in str(error)
+        assert 100 < failed_at < 900
+        assert len(compressed) == compressions, 'the failed chunk is not compressed again'
+        kept = writer.flushed_count
+        assert kept > 100 and kept + writer.refused_count == len(messages)
+        assert writer.counts == {'/joint_states': kept}
+        writer.flush()  # nothing left to write: quiet
+        with pytest.raises(BagWriteError) as closing:
+            writer.close()
+        assert str(closing.value) == (
+            f'bag {bag} is incomplete: cannot write {bag}/bag_0.mcap: No space left on device; '
+            f'{kept} messages were written before it (readable up to the last complete chunk), '
+            f'{len(messages) - kept} refused after it')
+        writer.close()  # idempotent
+        assert not (bag / 'metadata.yaml').exists()
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            reader = BagReader(bag)
+            assert reader.truncated and reader.topics['/joint_states'].count == kept
+            read = [bytes(m.data) for m in reader.messages(['/joint_states'])]
+        assert read == messages[:kept], 'every message before the failed chunk reads back'
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGKILL], ids=['SIGTERM', 'SIGKILL'])

@@ -206,7 +206,8 @@ def design_figures(doc: Mapping[str, Any]) -> dict[str, Any]:
     """
     Compute the controller design figures a params file leads to.
 
-    The controller section's joint parameters (K, T, gear ratio, λ) and ``omega0`` are used;
+    The controller section's joint parameters (K, T, gear ratio, λ), ``omega0`` and
+    ``harmonics`` are used;
     when ``omega0`` is 0 (take it from the trajectory) the ellipse's ω0 (trajectory section)
     is used, as the running graph would.
 
@@ -218,8 +219,9 @@ def design_figures(doc: Mapping[str, Any]) -> dict[str, Any]:
     Returns
     -------
     dict[str, Any]
-        ``omega0`` [rad/s], ``omega0_source`` (``'controller.omega0'`` or ``'ellipse'``) and per
-        joint ``K``, ``T``, ``gear_ratio``, ``lambda``, ``Ms``, ``Mp``, ``Mn``.
+        ``omega0`` [rad/s], ``omega0_source`` (``'controller.omega0'`` or ``'ellipse'``),
+        ``harmonics`` and per joint ``K``, ``T``, ``gear_ratio``, ``lambda``, ``Ms``, ``Mp``,
+        ``Mn``.
 
     Raises
     ------
@@ -236,12 +238,15 @@ def design_figures(doc: Mapping[str, Any]) -> dict[str, Any]:
     if omega0 <= 0.0:
         omega0 = float(ellipse_from(_node_values(doc, 'trajectory', TRAJECTORY)).omega0)
         source = 'ellipse'
-    figures: dict[str, Any] = {'omega0': omega0, 'omega0_source': source}
+    harmonics = controller['harmonics']
+    figures: dict[str, Any] = {'omega0': omega0, 'omega0_source': source,
+                               'harmonics': harmonics}
     for joint in JOINTS:
         plant = MotorPlant(K=controller[f'{joint}.K'], T=controller[f'{joint}.T'],
                            gear_ratio=controller[f'{joint}.gear_ratio'])
         lam = controller[f'{joint}.lambda']
-        robustness = design_robustness(design_resonant(plant, lam=lam, omega0=omega0))
+        robustness = design_robustness(design_resonant(plant, lam=lam, omega0=omega0,
+                                                       harmonics=harmonics))
         figures[joint] = {
             'K': plant.K, 'T': plant.T, 'gear_ratio': plant.gear_ratio, 'lambda': lam,
             'Ms': robustness.Ms.value, 'Mp': robustness.Mp.value,
@@ -265,7 +270,8 @@ def run_config_metadata(path: str | os.PathLike | None, version: str) -> dict[st
     -------
     dict[str, str]
         ``resonant_ctrl_version``; with a file also ``params_file`` (absolute path),
-        ``params_yaml`` (its text), ``omega0``, ``omega0_source``, ``design`` (JSON of
+        ``params_yaml`` (its text), ``omega0``, ``omega0_source``, ``harmonics``, ``design``
+        (JSON of
         :func:`design_figures`) and ``<joint>.Ms``/``.Mp``/``.Mn`` (for a quick look), or
         ``design_error`` when the design cannot be computed.
 
@@ -288,6 +294,7 @@ def run_config_metadata(path: str | os.PathLike | None, version: str) -> dict[st
         return record
     record['omega0'] = repr(figures['omega0'])
     record['omega0_source'] = figures['omega0_source']
+    record['harmonics'] = str(figures['harmonics'])
     for joint, values in figures.items():
         if isinstance(values, dict):
             for key in ('Ms', 'Mp', 'Mn'):

@@ -16,6 +16,12 @@ operating system when it reaches ``chunk_size`` bytes or spans ``flush_interval_
 After a crash (SIGKILL) every closed chunk is readable (``resonant_ctrl.bag.reader`` falls back
 to a streaming read); only the open chunk is lost, and ``metadata.yaml`` is missing because, as
 with rosbag2, it is written at close.
+
+Write errors (a full disk: ``ENOSPC``): the first write that fails raises :class:`BagWriteError`
+naming the file and the cause, and the writer stops writing. The file is cut back to the end of
+its last complete record (so that it reads like a crashed recording), the failed chunk's
+messages and every later one are refused and counted (:attr:`BagWriter.refused_count`), and
+:meth:`BagWriter.close` raises :class:`BagWriteError` again without writing anything more.
 """
 
 from __future__ import annotations
@@ -224,6 +230,11 @@ class BagWriter:
         self._files: list[_FileStats] = []
         self._closed = False
         self._stream = None
+        #: The first write error; nothing is written after it.
+        self._failure: BagWriteError | None = None
+        self._refused = 0
+        # End of the last complete record of the current file.
+        self._good_end = 0
         self._open_file()
 
     # ----------------------------------------------------------------------------------------
@@ -277,8 +288,8 @@ class BagWriter:
             if new_schema:
                 schema.write(builder)
             self._channel(topic).write(builder)
-            self._raw_write(builder.end())
-            self._stream.flush()
+            if self._failure is None:
+                self._guarded(lambda: self._raw_write(builder.end()))
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
@@ -305,7 +316,8 @@ class BagWriter:
         ValueError
             If a time is negative or does not fit 64 bits.
         BagWriteError
-            If the bag is closed or the disk write fails.
+            If the bag is closed, or once, when a disk write fails: from then on messages are
+            refused (counted in :attr:`refused_count`) without an error.
 
         """
         with self._lock:
@@ -314,8 +326,12 @@ class BagWriter:
             except KeyError:
                 raise KeyError(f'topic {topic!r} was not added to bag {self.path} '
                                '(call add_topic first)') from None
+            if self._failure is not None:
+                self._check_open()
+                self._refused += 1  # reported once, when the write failed
+                return
             if log_time_ns >= self._split_at:
-                self._split()
+                self._guarded(self._split)
             chunk = self._chunk
             if not chunk:
                 self._start_chunk(log_time_ns)
@@ -334,7 +350,7 @@ class BagWriter:
             entry.count += 1
             if (len(chunk) >= self.chunk_size
                     or log_time_ns - self._chunk_first >= self._flush_interval_ns):
-                self._close_chunk()
+                self._guarded(self._close_chunk)
                 if self.max_bag_size and self._stream.tell() >= self.max_bag_size:
                     # Split at the next message, so that closing never leaves an empty file.
                     self._split_at = 0
@@ -364,24 +380,59 @@ class BagWriter:
         with self._lock:
             self._check_open()
             self._metadata.append(record)
-            self._write_metadata(record)
-            self._stream.flush()
+            if self._failure is None:
+                self._guarded(lambda: self._write_metadata(record))
 
     def flush(self) -> None:
-        """Close the open chunk (if any) and flush the file to the operating system."""
+        """
+        Close the open chunk (if any) and write it to the operating system.
+
+        Raises
+        ------
+        BagWriteError
+            If that write fails (once; see :meth:`write`).
+
+        """
         with self._lock:
-            if not self._closed:
-                self._close_chunk()
+            if not self._closed and self._failure is None:
+                self._guarded(self._close_chunk)
 
     def close(self) -> None:
-        """Finish the current file, then write ``metadata.yaml`` (atomically). Idempotent."""
+        """
+        Finish the current file, then write ``metadata.yaml`` (atomically). Idempotent.
+
+        Raises
+        ------
+        BagWriteError
+            If a write failed, now or before: the bag is then left as a crash leaves it (no
+            ``metadata.yaml``, the last file without its summary), readable up to its last
+            complete chunk. Each call after the first returns quietly.
+
+        """
         with self._lock:
             if self._closed:
                 return
             self._closed = True
             self._split_at = 1 << 64
-            self._finish_file()
-            self._write_metadata_yaml()
+            if self._failure is None:
+                try:
+                    self._finish_file()
+                    self._write_metadata_yaml()
+                except BagWriteError as err:
+                    self._fail(err)
+                    raise self._incomplete() from err
+                return
+            raise self._incomplete() from self._failure
+
+    @property
+    def failure(self) -> BagWriteError | None:
+        """Return the write error that stopped the recording, or None."""
+        return self._failure
+
+    @property
+    def refused_count(self) -> int:
+        """Return the messages lost to a write error: its chunk's and every later one."""
+        return self._refused
 
     @property
     def closed(self) -> bool:
@@ -390,7 +441,7 @@ class BagWriter:
 
     @property
     def counts(self) -> dict[str, int]:
-        """Messages written per topic (including the open chunk)."""
+        """Messages written per topic (including the open chunk; not those refused)."""
         return {name: topic.count for name, topic in self._topics.items()}
 
     @property
@@ -418,6 +469,46 @@ class BagWriter:
         if self._closed:
             raise BagWriteError(f'bag {self.path} is closed')
 
+    def _guarded(self, action) -> None:
+        """Run a file operation; on a write error stop writing (:meth:`_fail`) and re-raise."""
+        try:
+            action()
+        except BagWriteError as err:
+            self._fail(err)
+            raise
+
+    def _fail(self, err: BagWriteError) -> None:
+        """Stop writing: drop the open chunk, cut the file back to its last complete record."""
+        if self._failure is None:
+            self._failure = err
+        lost = 0
+        for topic in self._topics.values():
+            n = len(topic.index) // 2
+            topic.count -= n
+            topic.index = []
+            lost += n
+        self._refused += lost
+        self._chunk = bytearray()
+        self._split_at = 1 << 64
+        stream, self._stream = self._stream, None
+        if stream is not None and not stream.closed:
+            try:
+                os.ftruncate(stream.fileno(), self._good_end)
+            except OSError:
+                pass  # a partial record at the end: the reader stops before it
+            try:
+                stream.close()
+            except OSError:
+                pass
+
+    def _incomplete(self) -> BagWriteError:
+        """Return the error :meth:`close` raises after a write error."""
+        kept = sum(stats.count for stats in self._files)
+        return BagWriteError(
+            f'bag {self.path} is incomplete: {self._failure}; {kept} messages were written '
+            f'before it (readable up to the last complete chunk), {self._refused} refused '
+            'after it')
+
     def _start_chunk(self, log_time_ns: int) -> None:
         """Note the first log time of a new chunk (and of a new file, for duration splits)."""
         self._check_open()
@@ -428,11 +519,15 @@ class BagWriter:
                 self._split_at = log_time_ns + self._max_duration_ns
 
     def _raw_write(self, data: bytes) -> None:
+        """Write whole records (unbuffered, so that a failure leaves nothing pending)."""
+        view = memoryview(data)
         try:
-            self._stream.write(data)
+            while view:
+                view = view[self._stream.write(view):]
         except OSError as err:
             raise BagWriteError(
                 f'cannot write {self._files[-1].path}: {err.strerror or err}') from err
+        self._good_end += len(data)
 
     def _channel(self, topic: _Topic) -> Channel:
         return Channel(id=topic.channel_id, topic=topic.name, message_encoding='cdr',
@@ -443,9 +538,12 @@ class BagWriter:
     def _open_file(self) -> None:
         path = self.path / f'{self.name}_{len(self._files)}.mcap'
         try:
-            self._stream = open(path, 'xb')
+            # Unbuffered: every write is of whole records, and a failed one leaves no buffer
+            # behind that closing would try to write again.
+            self._stream = open(path, 'xb', buffering=0)
         except OSError as err:
             raise BagWriteError(f'cannot create {path}: {err.strerror or err}') from err
+        self._good_end = 0
         self._files.append(_FileStats(path))
         self._chunk = bytearray()
         self._chunk_first = 0
@@ -465,7 +563,6 @@ class BagWriter:
         self._raw_write(MCAP0_MAGIC + builder.end())
         for record in self._metadata:
             self._write_metadata(record)
-        self._stream.flush()
 
     def _write_metadata(self, record: Metadata) -> None:
         builder = RecordBuilder()
@@ -508,12 +605,15 @@ class BagWriter:
             index_offsets[topic.channel_id] = index_offset + sum(len(p) for p in index_parts)
             index_parts.append(_MESSAGE_INDEX_HEADER.pack(
                 Opcode.MESSAGE_INDEX, 6 + len(body), topic.channel_id, len(body)) + body)
-            n = len(topic.index) // 2
-            topic.file_count += n
-            stats.count += n
-            topic.index = []
         indexes = b''.join(index_parts)
+        # On failure the chunk stays open with its indexes, for _fail to count and drop.
         self._raw_write(record + indexes)
+        for topic in self._topics.values():
+            if topic.index:
+                n = len(topic.index) // 2
+                topic.file_count += n
+                stats.count += n
+                topic.index = []
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset,
             chunk_length=len(record), message_index_offsets=index_offsets,

@@ -2,7 +2,8 @@
 ``resonant-ctrl simulate``: the closed loop of a configuration in one process, without ROS.
 
 The same computation as the lockstep graph (tested to agree to 1e-12), in well under a second
-for five loops: a tool for trying λ, ω0, the method or the plant before running the graph.
+for five loops: a tool for trying λ, ω0, the number of resonant pairs, the method or the plant
+before running the graph.
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='override every joint: lambda = factor * T')
     parser.add_argument('--omega0', type=float, default=None,
                         help='override the resonant frequency [rad/s]')
+    parser.add_argument('--harmonics', type=int, default=None, metavar='H',
+                        help='override the controller parameter harmonics: resonant pairs at '
+                             "k*omega0, k = 1..H (1 = the paper's controller, 2 also rejects "
+                             'the second harmonic)')
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.set_defaults(handler=run)
     return parser
@@ -43,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         result, period = simulate_config(args.config or default_config(), args.loops,
-                                         args.lambda_factor, args.omega0)
+                                         args.lambda_factor, args.omega0, args.harmonics)
     except ValueError as error:
         print(f'resonant-ctrl simulate: error: {error}', file=sys.stderr)
         return 2

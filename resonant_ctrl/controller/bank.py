@@ -2,8 +2,9 @@
 Three joint controllers behind their gears, as the controller node runs them.
 
 The motor-angle reference of joint ``i`` is ``N_i q_d,i`` and the measured motor angle
-``N_i q_i``; each joint has its own plant, λ and voltage limit, and all share ω0, the sample
-time, the discretisation method and the anti-windup scheme.
+``N_i q_i``; each joint has its own plant, λ and voltage limit, and all share ω0, the number
+of resonant pairs (``harmonics``: at ``k ω0``, k = 1..H), the sample time, the discretisation
+method and the anti-windup scheme.
 """
 
 from __future__ import annotations
@@ -31,13 +32,33 @@ class JointTuning:
 
 @dataclass(frozen=True)
 class BankSettings:
-    """Everything that defines the three controllers."""
+    """
+    Everything that defines the three controllers.
+
+    Attributes
+    ----------
+    joints
+        Plant and tuning of each joint.
+    omega0
+        Fundamental resonant frequency [rad/s].
+    ts
+        Sample time [s].
+    method
+        Discretisation method (:data:`~resonant_ctrl.controller.discretize.METHODS`).
+    anti_windup
+        Anti-windup scheme (:data:`~resonant_ctrl.controller.discrete.ANTI_WINDUP_MODES`).
+    harmonics
+        Number of resonant pairs, at ``k omega0`` for ``k = 1..harmonics`` (1 or 2; 1 is the
+        paper's controller).
+
+    """
 
     joints: tuple[JointTuning, ...]
     omega0: float
     ts: float
     method: str
     anti_windup: str
+    harmonics: int = 1
 
 
 class ControllerBank:
@@ -59,7 +80,7 @@ class ControllerBank:
         for index, joint in enumerate(settings.joints, start=1):
             try:
                 plant = MotorPlant(joint.K, joint.T, joint.gear_ratio)
-                design = design_resonant(plant, joint.lam, settings.omega0)
+                design = design_resonant(plant, joint.lam, settings.omega0, settings.harmonics)
                 discrete = discretize(design, settings.ts, settings.method)
                 controller = DiscreteController(discrete, joint.voltage_limit,
                                                 settings.anti_windup)
@@ -95,9 +116,14 @@ class ControllerBank:
         """
         Return a bank designed for ``settings`` that continues from this one's state.
 
-        The section states are carried over. Without ``bumpless`` the output then jumps at the
+        The section states are carried over: the integrator, the lag, the fundamental resonant
+        pair and every higher harmonic the two banks have in common keep theirs; a harmonic
+        that only the new settings have starts at zero, and one that only the old had is
+        dropped (its contribution to the output at the switch goes into the lag state with
+        the rest of the difference). Without ``bumpless`` the output then jumps at the
         first update by the change of the direct feedthrough, at most
-        :meth:`feedthrough_bound` ``= |Δb0| |e| + |Δ(b0' k_aw)| |u - v|`` per joint. With
+        :meth:`feedthrough_bound` ``= |Δb0| |e| + |Δ(b0' k_aw)| |u - v|`` per joint (plus the
+        state output of a dropped harmonic, which :meth:`feedthrough_bound` includes). With
         ``bumpless`` (the default) the first update of the new bank also runs the old
         controllers on the same error and shifts each new lag state so that the output at the
         switch equals the old bank's (to rounding); the difference then fades with the lag

@@ -1,10 +1,14 @@
 """
 Run the node processes of a plan: stream their logs, show progress, stop them in order.
 
-The run ends when the simulator finishes (exit 0 after the planned number of steps). Then the
-graph is stopped (controller, trajectory, ik) and the logger last, so that it records
-everything and finalises the bag. Any node that exits on its own before that is a
-failure: the others are stopped the same way and the run exits non-zero, naming the node.
+The run ends when the simulator finishes (its ``finished:`` line, then exit 0 after the planned
+number of steps). Then the graph is stopped (controller, trajectory, ik; the simulator is left
+to exit by itself) and the logger last, so that it records everything and finalises the bag.
+The controller is stopped as soon as the simulator says it has finished, not once its process
+has exited: that can take longer than the controller's ``stale_timeout``, and its watchdog
+would report the joint states stale (ERROR) at the end of every realtime run. Any node that
+exits on its own before that is a failure: the others are stopped the same way and the run
+exits non-zero, naming the node.
 """
 
 from __future__ import annotations
@@ -23,6 +27,10 @@ from typing import Any, IO
 from resonant_ctrl.graph.plan import GraphPlan, LOGGER
 
 _PROGRESS = re.compile(r'progress step=(\d+) sim_time=([0-9.]+) rtf=([0-9.]+)')
+#: The simulator's last log line, when it has run its steps (resonant_ctrl.nodes.motor_sim).
+_FINISHED = re.compile(r'\bfinished: \d+ steps, sim_time=')
+#: The recorder's line when a write to the bag failed (resonant_ctrl.nodes.mcap_logger).
+_RECORDING_FAILED = re.compile(r'\brecording failed: (.*)')
 STOP_TIMEOUT = 10.0
 #: Below this much free space on the bag's file system the recording is failing.
 LOW_FREE_BYTES = 64 * 1024
@@ -92,6 +100,8 @@ class Supervisor:
         self._progress_shown = False
         self._disk_checked = 0.0
         self.disk_full = False
+        #: The simulator printed its ``finished:`` line (it exits by itself).
+        self.sim_finished = False
 
     # -- processes ------------------------------------------------------------------------
 
@@ -118,14 +128,18 @@ class Supervisor:
             process = self.processes.get(name)
             if process is None or process.poll() is not None:
                 continue
-            for sig, wait in ((signal.SIGINT, STOP_TIMEOUT), (signal.SIGTERM, 3.0),
-                              (signal.SIGKILL, 3.0)):
+            steps = [(signal.SIGINT, STOP_TIMEOUT), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)]
+            if name == 'motor_sim' and self.sim_finished:
+                steps.insert(0, (None, STOP_TIMEOUT))  # exiting by itself: no signal first
+            for sig, wait in steps:
                 try:
-                    process.send_signal(sig)
+                    if sig is not None:
+                        process.send_signal(sig)
                     process.wait(wait)
                     break
                 except subprocess.TimeoutExpired:
-                    self._print(f'[run] {name} did not stop on {sig.name}')
+                    self._print(f'[run] {name} did not ' + (
+                        f'stop on {sig.name}' if sig is not None else 'exit after finishing'))
                 except ProcessLookupError:
                     break
             if process.returncode not in (0, -signal.SIGINT):
@@ -133,7 +147,7 @@ class Supervisor:
 
     def _stop_all(self, first: list[str]) -> None:
         # The controller first: once the simulator has stopped, its watchdog would report
-        # the joint states stale while it waits for its turn.
+        # the joint states stale while it waits for its turn (see the module docstring).
         order = first + [n for n in ('controller', 'trajectory', 'ik', 'motor_sim')
                          if n not in first] + [LOGGER]
         self._stop([n for n in order if n in self.processes])
@@ -172,6 +186,11 @@ class Supervisor:
                 self._show_progress()
             else:
                 self._print(f'[{name}] {line}')
+                if name.strip() == 'motor_sim' and _FINISHED.search(line):
+                    self.sim_finished = True
+                failed = _RECORDING_FAILED.search(line) if name.strip() == LOGGER else None
+                if failed:
+                    self._recording_failed(failed.group(1))
             try:
                 name, line = self.lines.get_nowait()
             except queue.Empty:
@@ -189,11 +208,23 @@ class Supervisor:
         except OSError:
             return
         if free < LOW_FREE_BYTES:
-            self.disk_full = True
-            self.failures.append(f'recording: the file system of {bag} is full')
-            self._print(f'[run] ERROR: the file system of the bag {bag} is full ({free} bytes '
-                        'free): the recording fails from here on; what was written before '
-                        'stays readable')
+            self._disk_is_full(f'{free} bytes free')
+
+    def _disk_is_full(self, why: str) -> None:
+        self.disk_full = True
+        bag = self.plan.bag
+        self.failures.append(f'recording: the file system of {bag} is full')
+        self._print(f'[run] ERROR: the file system of the bag {bag} is full ({why}): the '
+                    'recording fails from here on; what was written before stays readable')
+
+    def _recording_failed(self, error: str) -> None:
+        """Report a failed bag write (the recorder's line); the run goes on, then exits 1."""
+        if 'No space left on device' in error:
+            if not self.disk_full:
+                self._disk_is_full('no space left on device')
+            return
+        if not any(f.startswith('recording:') for f in self.failures):
+            self.failures.append(f'recording: {error}')
 
     # -- the run --------------------------------------------------------------------------
 
@@ -220,6 +251,8 @@ class Supervisor:
                 self._drain(0.1)
                 self._check_disk()
                 sim = self.processes['motor_sim'].poll()
+                if sim is None and self.sim_finished:
+                    break  # stop the controller now; the simulator is exiting by itself
                 if sim is not None:
                     if sim != 0:
                         self.failures.append(f'motor_sim {describe_exit(sim)}')

@@ -30,12 +30,13 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: The subscriptions to the 1 kHz streams in realtime mode: as :data:`STREAM_QOS` but
-#: volatile, so that a node (re)started during a run does not get the history kept by the
-#: transient-local publishers (thousands of old states answered in a burst).
-REALTIME_INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                                reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.VOLATILE)
+#: The 1 kHz streams in realtime mode, publishers and subscriptions: best effort and volatile,
+#: as sensor data are (rclpy's ``qos_profile_sensor_data``). A late state is useless to the loop,
+#: so nothing is re-sent or acknowledged (measured: -0.25 cores for the graph, see
+#: docs/performance.md), and a node (re)started during a run gets no burst of old messages.
+REALTIME_STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                                 reliability=ReliabilityPolicy.BEST_EFFORT,
+                                 durability=DurabilityPolicy.VOLATILE)
 #: /diagnostics, as diagnostic_updater publishes it.
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
@@ -44,9 +45,9 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 JOINT_NAMES = _JOINT_NAMES
 
 
-def input_qos(mode: str) -> QoSProfile:
-    """Return the QoS of a 1 kHz input subscription in ``mode``."""
-    return STREAM_QOS if mode == 'lockstep' else REALTIME_INPUT_QOS
+def stream_qos(mode: str) -> QoSProfile:
+    """Return the QoS of the 1 kHz streams (publishers and subscriptions) in ``mode``."""
+    return STREAM_QOS if mode == 'lockstep' else REALTIME_STREAM_QOS
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:

@@ -14,7 +14,8 @@ reason on ``/diagnostics``; the last good value stays. In realtime mode the wall
 each input is watched: setpoints older than ``stale_timeout`` make every answer the safe output
 (``stale_action``: zero volts, or hold the last good setpoint); joint states older than that
 make a wall timer publish zero volts once (the simulator holds the last command); either
-reports ERROR and control resumes by itself when fresh data return. A non-finite output is
+reports ERROR (a WARN when the joint states' publisher has left the graph: the end of a
+simulation) and control resumes by itself when fresh data return. A non-finite output is
 never published: the controllers are reset and zero volts go out instead.
 """
 
@@ -31,8 +32,8 @@ from resonant_ctrl.controller.bank import ControllerBank
 from resonant_ctrl.monitoring import (
     DropCounter, Freshness, joint_positions, joint_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, input_qos, JOINT_NAMES, LATCHED_QOS,
-    ParameterGuard, run_node, stamp_to_ns, STREAM_QOS, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, JOINT_NAMES, LATCHED_QOS,
+    ParameterGuard, run_node, stamp_to_ns, stream_qos, until_shutdown)
 from resonant_ctrl.params import CONTROLLER, JOINTS
 from resonant_ctrl.timing import LoopStatistics
 from sensor_msgs.msg import JointState
@@ -79,10 +80,11 @@ class ControllerNode(Node):
         self.command = JointState()
         self.command.name = list(JOINT_NAMES)
         self.command.effort = [0.0, 0.0, 0.0]
-        self.publisher = self.create_publisher(JointState, 'motor_commands', STREAM_QOS)
+        self.publisher = self.create_publisher(JointState, 'motor_commands',
+                                               stream_qos(self.values['mode']))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        qos = input_qos(self.values['mode'])
+        qos = stream_qos(self.values['mode'])
         self.create_subscription(JointState, 'joint_setpoints', self._on_setpoint, qos)
         self.create_subscription(JointState, 'joint_states', self._on_state, qos)
         self.create_subscription(Float64, 'trajectory/omega0', self._on_omega0, LATCHED_QOS)
@@ -127,7 +129,8 @@ class ControllerNode(Node):
         s = self.bank.settings
         self.get_logger().info(
             f'{what}: omega0={s.omega0:.6g} rad/s, lambda='
-            f'{[j.lam for j in s.joints]}, method={s.method}, ts={s.ts}; {figures}')
+            f'{[j.lam for j in s.joints]}, harmonics={s.harmonics}, method={s.method}, '
+            f'ts={s.ts}; {figures}')
 
     def _on_omega0(self, msg: Float64) -> None:
         if not (math.isfinite(msg.data) and 0.0 < msg.data <= 1000.0):
@@ -285,9 +288,16 @@ class ControllerNode(Node):
             self.bank.reset()  # the states no longer match the plant: restart from zero
         action = ('zero volts' if what == 'joint states' or self.zero_on_stale
                   else 'holding the last setpoint')
-        self.get_logger().error(
-            f'{what} stale: no good message for {age.age(time.monotonic()):.3f} s (timeout '
-            f'{age.timeout:g} s): {action}')
+        text = (f'{what} stale: no good message for {age.age(time.monotonic()):.3f} s (timeout '
+                f'{age.timeout:g} s): {action}')
+        if what == 'joint states' and not self.count_publishers(
+                self.resolve_topic_name('joint_states')):
+            # Their source left the graph (a simulator that has run its steps, under
+            # ros2 launch): the end of the input. A publisher that is there but silent (or
+            # killed: DDS keeps it for its lease) is the fault that deserves the ERROR.
+            self.get_logger().warning(f'{text} (no publisher left)')
+        else:
+            self.get_logger().error(text)
         self._publish_diagnostics()
 
     def _recovered(self, what: str) -> None:

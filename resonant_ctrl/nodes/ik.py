@@ -25,8 +25,8 @@ from resonant_ctrl.kinematics.arm import UnreachableError
 from resonant_ctrl.monitoring import (
     DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, input_qos, JOINT_NAMES,
-    ParameterGuard, run_node, stamp_to_ns, STREAM_QOS, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, JOINT_NAMES, ParameterGuard, run_node,
+    stamp_to_ns, stream_qos, until_shutdown)
 from resonant_ctrl.params import arm_from, IK
 from sensor_msgs.msg import JointState
 
@@ -54,12 +54,11 @@ class IkNode(Node):
         self.setpoint.name = list(JOINT_NAMES)
         self.tip = PointStamped()
         self.tip.header.frame_id = self.frame
-        self.setpoint_publisher = self.create_publisher(JointState, 'joint_setpoints',
-                                                        STREAM_QOS)
-        self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', STREAM_QOS)
+        qos = stream_qos(self.values['mode'])
+        self.setpoint_publisher = self.create_publisher(JointState, 'joint_setpoints', qos)
+        self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', qos)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        qos = input_qos(self.values['mode'])
         self.create_subscription(PointStamped, 'tip/reference', self._on_reference, qos)
         self.create_subscription(JointState, 'joint_states', self._on_state, qos)
         self.create_timer(self.values['diagnostics_period'],

@@ -309,9 +309,15 @@ class McapLoggerNode(Node):
                         if last is not None and seq > last + 1:
                             entry.gaps += seq - last - 1
                         last_seq[key] = seq
+                    if self.writer.failure is not None:
+                        failed += 1  # refused by the writer since the write that failed
+                        continue
                     try:
                         write(topic, data, log_time, info['source_timestamp'] or log_time)
-                    except (BagWriteError, ValueError):
+                    except BagWriteError as err:
+                        failed += 1
+                        self._report_write_failure(err)
+                    except ValueError:
                         failed += 1
             if taken:
                 entry.received += taken
@@ -319,6 +325,11 @@ class McapLoggerNode(Node):
                 entry.errors += failed
                 if taken > self.max_batch:
                     self.max_batch = taken
+
+    def _report_write_failure(self, err: BagWriteError) -> None:
+        # One line that resonant-ctrl run's supervisor recognises (RECORDING_FAILED there).
+        self.get_logger().error(f'recording failed: {err}; the bag keeps what was written '
+                                'before, later messages are not recorded')
 
     # -- main-thread housekeeping ------------------------------------------------------
 

@@ -32,8 +32,8 @@ from resonant_ctrl.monitoring import (
     DropCounter, Freshness, joint_positions, joint_problem, point_problem, StampGate,
     VALUE_LIMIT)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, input_qos, JOINT_NAMES,
-    ParameterGuard, run_node, set_stamp, stamp_to_ns, STREAM_QOS, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, JOINT_NAMES, ParameterGuard, run_node,
+    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, until_shutdown)
 from resonant_ctrl.params import JOINTS, MOTOR_SIM
 from resonant_ctrl.sim.motor import MotorBank, MotorModel
 from rosgraph_msgs.msg import Clock
@@ -106,11 +106,12 @@ class MotorSimNode(Node):
         self.state = JointState()
         self.state.name = list(JOINT_NAMES)
         self.clock_msg = Clock()
-        self.state_publisher = self.create_publisher(JointState, 'joint_states', STREAM_QOS)
+        self.state_publisher = self.create_publisher(JointState, 'joint_states',
+                                                     stream_qos(self.values['mode']))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
         self.create_subscription(JointState, 'motor_commands', self._on_command,
-                                 input_qos(self.values['mode']))
+                                 stream_qos(self.values['mode']))
         self.wall_start = time.monotonic()
         self.last_progress = self.wall_start
         if self.lockstep:

@@ -22,8 +22,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, LATCHED_QOS, ParameterGuard,
-    run_node, set_stamp, stamp_to_ns, STREAM_QOS, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, LATCHED_QOS, ParameterGuard, run_node,
+    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, until_shutdown)
 from resonant_ctrl.params import ellipse_from, TRAJECTORY
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
@@ -41,7 +41,8 @@ class TrajectoryNode(Node):
         self.previous = None
         self.point = PointStamped()
         self.point.header.frame_id = self.values['frame_id']
-        self.publisher = self.create_publisher(PointStamped, 'tip/reference', STREAM_QOS)
+        self.publisher = self.create_publisher(PointStamped, 'tip/reference',
+                                               stream_qos(self.values['mode']))
         self.omega0_publisher = self.create_publisher(Float64, 'trajectory/omega0', LATCHED_QOS)
         self._publish_omega0()
         self.step_ns = int(round(1e9 / self.values['rate']))

@@ -103,7 +103,8 @@ def loops_to_steps(loops: float, period: float, ts: float) -> int:
 
 
 def simulate_config(config: str, loops: float, lambda_factor: float | None = None,
-                    omega0: float | None = None) -> tuple[LoopRun, float]:
+                    omega0: float | None = None,
+                    harmonics: int | None = None) -> tuple[LoopRun, float]:
     """
     Simulate the configuration of a params file (as ``resonant-ctrl run`` would start it).
 
@@ -117,11 +118,20 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
         If given, every joint's λ = factor · T (overrides the file).
     omega0
         If given, the resonant frequency [rad/s]; else the file's, or the trajectory's.
+    harmonics
+        If given, the number of resonant pairs (the controller parameter ``harmonics``, 1..2);
+        else the file's.
 
     Returns
     -------
     tuple[LoopRun, float]
         The signals and the trajectory period [s].
+
+    Raises
+    ------
+    ValueError
+        If a value of the file or an override is invalid (the message names it and what is
+        allowed), or the design fails.
 
     """
     from resonant_ctrl.graph.plan import load_params_file, node_parameters
@@ -139,13 +149,16 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
         return result
 
     sim, ctrl = values('motor_sim', MOTOR_SIM), values('controller', CONTROLLER)
+    if harmonics is not None:
+        ctrl['harmonics'] = spec_table(CONTROLLER)['harmonics'].validate(harmonics)
     ellipse, arm = ellipse_from(sim), arm_from(sim)
     joints = tuple(JointTuning(
         ctrl[f'{j}.K'], ctrl[f'{j}.T'], ctrl[f'{j}.gear_ratio'],
         ctrl[f'{j}.lambda'] if lambda_factor is None else lambda_factor * ctrl[f'{j}.T'],
         ctrl[f'{j}.voltage_limit']) for j in JOINTS)
     w0 = omega0 or (ctrl['omega0'] if ctrl['omega0'] > 0 else ellipse.omega0)
-    settings = BankSettings(joints, w0, ctrl['ts'], ctrl['method'], ctrl['anti_windup'])
+    settings = BankSettings(joints, w0, ctrl['ts'], ctrl['method'], ctrl['anti_windup'],
+                            ctrl['harmonics'])
     motors = MotorBank([MotorModel(
         gain=sim[f'{j}.K'], time_constant=sim[f'{j}.T'], gear_ratio=sim[f'{j}.gear_ratio'],
         ts=sim['ts'], voltage_limit=sim['voltage_limit'],

@@ -1,0 +1,140 @@
+"""The controller option ``harmonics`` through the product: bank, re-tuning, params, simulate."""
+
+import copy
+import dataclasses
+import json
+import math
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from resonant_ctrl.bag.recording import design_figures, load_params_file
+from resonant_ctrl.config import bank_settings
+from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
+from resonant_ctrl.controller.plant import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
+from resonant_ctrl.params import CONTROLLER, defaults, spec_table
+from resonant_ctrl.sim.motor import MotorBank
+
+ROOT = Path(__file__).resolve().parents[1]
+W0 = 1.297
+TS = 1e-3
+
+
+def settings(harmonics=1, lam=10 * PAPER_T):
+    return BankSettings(
+        tuple(JointTuning(PAPER_K, PAPER_T, gear, lam, 24.0) for gear in PAPER_GEAR_RATIOS),
+        W0, TS, 'tustin_prewarp', 'back_calculation', harmonics)
+
+
+def reference(k):
+    """Joint setpoints [rad]: an offset, the fundamental and a second harmonic."""
+    t = k * TS
+    return tuple(0.1 * j + 0.05 * math.sin(W0 * t + j) + 0.02 * math.cos(2 * W0 * t - j)
+                 for j in range(3))
+
+
+def run(bank, steps, first=0, motors=None):
+    """Close the loop of ``bank`` with the paper's drives; return errors and voltages."""
+    if motors is None:
+        motors = MotorBank.paper(TS, voltage_limit=24.0)
+        motors.reset_joints(reference(0))
+    errors, voltages = np.empty((steps, 3)), np.empty((steps, 3))
+    for k in range(steps):
+        setpoint, measured = reference(first + k), motors.measured_joint_positions
+        errors[k] = np.subtract(setpoint, measured)
+        voltages[k] = bank.update(setpoint, measured)
+        motors.step(voltages[k])
+    return errors, voltages, motors
+
+
+def test_bank_with_two_harmonics_tracks_a_two_harmonic_reference_exactly():
+    two = ControllerBank(settings(harmonics=2))
+    assert all(len(c.discrete.harmonics) == 1 for c in two.controllers)
+    errors, voltages, _ = run(two, 5000)
+    assert np.max(np.abs(voltages)) < 24.0, 'the test is about the linear loop'
+    steady = np.max(np.abs(errors[4000:]))
+    assert steady < 1e-11  # rad: zero to rounding (the amplitudes are 0.05 and 0.02 rad)
+    # The paper's controller (one resonant pair) leaves the second harmonic in the error.
+    errors, _, _ = run(ControllerBank(settings(harmonics=1)), 5000)
+    assert np.max(np.abs(errors[4000:])) > 1e3 * max(steady, 1e-12)
+
+
+def test_switching_harmonics_at_run_time_is_bumpless_and_then_tracks():
+    bank = ControllerBank(settings(harmonics=1))
+    _, _, motors = run(bank, 1500)
+    old = copy.deepcopy(bank)
+    new = bank.retuned(settings(harmonics=2))
+    # The common sections continue from the old states, the new harmonic starts at zero.
+    for before, after in zip(old.controllers, new.controllers):
+        assert after.state()[:5] == before.state()
+        assert after.state()[5:] == (0.0, 0.0)
+    setpoint, measured = reference(1500), motors.measured_joint_positions
+    expected = old.update(setpoint, measured)
+    got = list(new.update(setpoint, measured))
+    assert max(abs(v) for v in expected) > 0.1  # a real output to match
+    assert got == pytest.approx(expected, rel=0.0, abs=1e-12)
+    assert 'update' not in vars(new), 'the handover removes itself after one cycle'
+    motors.step(got)
+    # From then on the second harmonic is rejected too.
+    errors, _, motors = run(new, 4000, first=1501, motors=motors)
+    assert np.max(np.abs(errors[-1000:])) < 1e-11
+    # And back to one pair: the dropped harmonic's output goes into the lag, still bumpless.
+    old = copy.deepcopy(new)
+    back = new.retuned(settings(harmonics=1))
+    setpoint, measured = reference(5501), motors.measured_joint_positions
+    assert list(back.update(setpoint, measured)) == pytest.approx(
+        old.update(setpoint, measured), rel=0.0, abs=1e-12)
+
+
+def test_harmonics_survive_a_retuning_of_lambda():
+    bank = ControllerBank(settings(harmonics=2))
+    run(bank, 500)
+    new = bank.retuned(settings(harmonics=2, lam=12 * PAPER_T))
+    assert all(after.state() == before.state()
+               for before, after in zip(bank.controllers, new.controllers))
+
+
+@pytest.mark.parametrize('value', [0, 3])
+def test_params_spec_rejects_harmonics_outside_one_to_two(value):
+    spec = spec_table(CONTROLLER)['harmonics']
+    assert spec.default == 1 and not spec.read_only
+    with pytest.raises(ValueError, match=f'harmonics = {value} is invalid: must be an integer '
+                                         '>= 1 and <= 2'):
+        spec.validate(value)
+    assert spec.validate(2) == 2
+
+
+def test_bank_settings_and_design_figures_use_the_parameter():
+    values = dict(defaults(CONTROLLER), harmonics=2)
+    assert bank_settings(values, W0).harmonics == 2
+    assert bank_settings(defaults(CONTROLLER), W0) == dataclasses.replace(
+        bank_settings(values, W0), harmonics=1)
+    _, doc = load_params_file(ROOT / 'config' / 'tracking.yaml')
+    one = design_figures(doc)
+    doc['controller']['ros__parameters']['harmonics'] = 2
+    two = design_figures(doc)
+    assert one['harmonics'] == 1 and two['harmonics'] == 2
+    for joint in ('joint1', 'joint2', 'joint3'):
+        assert two[joint]['Ms'] > one[joint]['Ms'] + 0.1
+
+
+def simulate(*args):
+    return subprocess.run([sys.executable, '-m', 'resonant_ctrl.cli.main', 'simulate', *args],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120,
+                          env=dict(os.environ, MPLBACKEND='Agg'))
+
+
+def test_simulate_cli_second_harmonic_reduces_the_periodic_error():
+    errors = {}
+    for harmonics in ('1', '2'):
+        result = simulate('--loops', '2', '--harmonics', harmonics, '--json')
+        assert result.returncode == 0, result.stderr
+        errors[harmonics] = json.loads(result.stdout)['max_error_mm']
+    assert len(errors['1']) == len(errors['2']) == 2
+    assert 0.0 < errors['2'][1] < errors['1'][1]
+    result = simulate('--loops', '1', '--harmonics', '3')
+    assert result.returncode == 2
+    assert 'harmonics = 3 is invalid: must be an integer >= 1 and <= 2' in result.stderr
