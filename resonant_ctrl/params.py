@@ -208,10 +208,10 @@ TRAJECTORY = [MODE, FRAME] + ELLIPSE + [
 ]
 
 IK = [MODE, FRAME] + ARM + [
-    ParamSpec('tip_actual_every', 10, 'publish /tip/actual (forward kinematics, for display) '
-              'for every N-th joint state; 1 = every state, 0 = never. The analysis computes '
-              'the actual tip from /joint_states, so this does not change Table 1',
-              low=0, high=100000),
+    ParamSpec('tip_actual_rate', 100.0, 'rate of /tip/actual (forward kinematics of the latest '
+              'joint state, for display); 0 = none. The analysis computes the tip of every '
+              'recorded state from /joint_states, so this does not change Table 1', 'Hz',
+              low=0.0, high=1000.0, read_only=True),
     _future_tolerance('reference or joint state'),
     _diagnostics_period('counts (messages in and out, dropped by reason)'),
 ]

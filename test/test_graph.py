@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from resonant_ctrl.analysis.report import analyze
 from resonant_ctrl.bag.reader import BagReader
+from resonant_ctrl.kinematics.arm import ArmGeometry
 from resonant_ctrl.sim.closed_loop import simulate_config
 
 PAPER_LOOP2_MM = 0.013606
@@ -55,7 +56,15 @@ def test_nothing_lost_every_step_recorded_once(five_loops):
     steps = int(result.stdout.split(' steps, sim_time=')[0].rsplit('finished: ', 1)[1])
     for topic in ('/joint_states', '/motor_commands', '/joint_setpoints', '/tip/reference'):
         assert reader.topics[topic].count == steps, topic
-    assert reader.topics['/tip/actual'].count == -(-steps // 10)  # tip_actual_every = 10
+    # /tip/actual samples the states at 100 Hz (of sim time: each /clock, every 10 steps), and
+    # each sample is the forward kinematics of the state of the same stamp.
+    assert 0 < reader.topics['/tip/actual'].count <= steps // 10 + 1
+    tips = reader.series(['/tip/actual', '/joint_states'])
+    states = tips['/joint_states']
+    index = np.searchsorted(states.stamp_ns, tips['/tip/actual'].stamp_ns)
+    assert np.array_equal(states.stamp_ns[index], tips['/tip/actual'].stamp_ns)
+    expected = ArmGeometry().forward_many(states.values['position'][index])
+    assert np.max(np.abs(tips['/tip/actual'].values['point'] - expected)) < 1e-12
     assert reader.topics['/clock'].count == -(-steps // 10)  # clock_every = 10
     series = reader.series(['/joint_states', '/motor_commands'])
     assert np.array_equal(series['/joint_states'].stamp_ns, series['/motor_commands'].stamp_ns)

@@ -422,10 +422,11 @@ def test_controller_drops_bad_messages_and_holds_the_last_good_ones():
 
 def test_ik_drops_bad_references_and_states():
     domain = domain_id()
-    ik = start_node('ik', '-p', 'ik:use_sim_time:=true', '-p', 'ik:tip_actual_every:=1',
+    ik = start_node('ik', '-p', 'ik:use_sim_time:=true', '-p', 'ik:diagnostics_period:=0.05',
                     domain=domain)
     arm = ArmGeometry()
     good = [(0.2 - 0.002 * k, 0.5 + 0.001 * k, 0.2) for k in range(10)]
+    good_state = (1.19, 0.63, -1.63)
     try:
         with probe_in(domain) as probe:
             probe.listen('/joint_setpoints', JointState)
@@ -457,14 +458,35 @@ def test_ik_drops_bad_references_and_states():
                 if bad is not None:
                     references.publish(bad)
                 references.publish(reference(t, point))
-                if k == 2:
-                    states.publish(joint_state(t, (0.1, 0.2), JOINTS[:2]))
-                if k == 3:
-                    states.publish(joint_state(t, (0.1, 0.2, 0.3), ['x', 'joint2', 'joint3']))
-                states.publish(joint_state(t, (1.19, 0.63, -1.63)))
-            probe.until(lambda: len(probe.received['/joint_setpoints']) >= len(good) and
-                        len(probe.received['/tip/actual']) >= len(good), 'the answers')
-            ticks.publish(clock(1500 * MS))
+            probe.until(lambda: len(probe.received['/joint_setpoints']) >= len(good),
+                        'the setpoints')
+
+            # The states are sampled (tip_actual_rate, 100 Hz of sim time): one at a time, and
+            # the clock moves on until its sample shows, as a tip or as a drop counted.
+            now = [1000 * MS]
+
+            def dropped(key):
+                return int(values_of(probe.status('ik: kinematics')).get(key, 0))
+
+            def offer(msg, shown, what):
+                states.publish(msg)
+
+                def moved_on():
+                    now[0] += 20 * MS
+                    ticks.publish(clock(now[0]))
+                    probe.spin(0.02)
+                    return shown()
+                probe.until(moved_on, what)
+
+            offer(joint_state(now[0], (0.1, 0.2), JOINTS[:2]),
+                  lambda: dropped('dropped_states_length') == 1, 'the short state dropped')
+            offer(joint_state(now[0], (0.1, 0.2, 0.3), ['x', 'joint2', 'joint3']),
+                  lambda: dropped('dropped_states_names') == 1, 'the misnamed state dropped')
+            published = []
+            for k in range(len(good)):
+                published.append(now[0])
+                offer(joint_state(now[0], good_state),
+                      lambda: len(probe.received['/tip/actual']) > k, f'tip {k}')
             probe.until(lambda: 'dropped_references_unreachable' in values_of(
                 probe.status('ik: kinematics')), 'the ik diagnostics')
             probe.spin(0.3)
@@ -478,7 +500,9 @@ def test_ik_drops_bad_references_and_states():
     for setpoint, point in zip(setpoints, good):
         q = arm.inverse(point, q_prev=q)
         assert list(setpoint.position) == list(q)
-    assert len(tips) == len(good)
+    assert [stamp_ns(tip) for tip in tips] == published
+    for tip in tips:
+        assert (tip.point.x, tip.point.y, tip.point.z) == tuple(arm.forward(good_state))
     assert {key: int(value) for key, value in counts.items() if key.startswith('dropped')} == {
         'dropped_references': 6, 'dropped_references_nonfinite': 1,
         'dropped_references_unreachable': 2, 'dropped_references_frame': 1,

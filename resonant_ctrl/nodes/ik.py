@@ -3,10 +3,13 @@ The IK node: tip reference to joint setpoints, and measured joints to the actual
 
 Subscribes ``/tip/reference`` (geometry_msgs/PointStamped) and publishes ``/joint_setpoints``
 (sensor_msgs/JointState: joint1..joint3 position, and velocity by backward difference of the
-stamped positions); subscribes ``/joint_states`` and publishes ``/tip/actual`` by forward
-kinematics for every ``tip_actual_every``-th state (10 by default: 100 Hz for plots and rviz;
-the analysis computes the tip of every state from the recorded ``/joint_states``, so the 1 kHz
-loop does not pay for a fifth stream). Both keep the stamp of the message they answer.
+stamped positions); samples ``/joint_states`` at ``tip_actual_rate`` (100 Hz by default, for
+plots and rviz) and publishes ``/tip/actual`` by forward kinematics. The analysis computes the
+tip of every recorded state from ``/joint_states``, so the 1 kHz loop pays neither a fifth
+stream nor a callback per state here: the states are read by a depth-1 subscription on a
+helper node that no executor spins, taken by the sampling timer (the latest one only). Both
+outputs keep the stamp of the message they answer; ``states_in`` on ``/diagnostics`` counts
+the states sampled.
 
 A bad message is dropped, counted by reason on ``/diagnostics`` and logged (throttled): a
 reference that is not finite, in another frame, out of order or from the future, or that the
@@ -26,7 +29,7 @@ from resonant_ctrl.monitoring import (
     DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, JOINT_NAMES, ParameterGuard, run_node,
-    stamp_to_ns, stream_qos, until_shutdown)
+    SAMPLED_QOS, stamp_to_ns, stream_qos, until_shutdown)
 from resonant_ctrl.params import arm_from, IK
 from sensor_msgs.msg import JointState
 
@@ -43,7 +46,6 @@ class IkNode(Node):
         self.drops = DropCounter(('references', 'states'))
         self.counts = {'references': 0, 'setpoints': 0, 'states': 0, 'tips': 0}
         self.last_dropped = 0
-        self.good_states = 0
         tolerance = int(round(self.values['future_tolerance'] * 1e9))
         self.reference_gate = StampGate(tolerance, self._now_ns)
         self.state_gate = StampGate(tolerance, self._now_ns)
@@ -60,7 +62,17 @@ class IkNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
         self.create_subscription(PointStamped, 'tip/reference', self._on_reference, qos)
-        self.create_subscription(JointState, 'joint_states', self._on_state, qos)
+        self.sampler = None
+        if self.values['tip_actual_rate'] > 0.0:
+            self.sampler = Node(f'_{self.get_name()}_state_sampler',
+                                namespace=self.get_namespace(), context=self.context,
+                                use_global_arguments=False, enable_rosout=False,
+                                start_parameter_services=False)
+            self.state_sample = self.sampler.create_subscription(
+                JointState, self.resolve_topic_name('joint_states'), lambda _: None,
+                SAMPLED_QOS)
+            self.create_timer(1.0 / self.values['tip_actual_rate'],
+                              until_shutdown(self, self._sample_state))
         self.create_timer(self.values['diagnostics_period'],
                           until_shutdown(self, self._publish_diagnostics))
         arm = self.arm
@@ -118,6 +130,13 @@ class IkNode(Node):
         self.previous_q = q
         self.previous_stamp = stamp
 
+    def _sample_state(self) -> None:
+        handle = self.state_sample.handle
+        with handle:
+            taken = handle.take_message(JointState, False)
+        if taken is not None:
+            self._on_state(taken[0])
+
     def _on_state(self, msg: JointState) -> None:
         self.counts['states'] += 1
         positions = joint_positions(msg.name, msg.position)
@@ -128,10 +147,6 @@ class IkNode(Node):
         problem = self.state_gate.check(stamp)
         if problem:
             self._drop('states', problem, f'stamp {stamp} ns')
-            return
-        self.good_states += 1
-        every = self.values['tip_actual_every']
-        if not every or (self.good_states - 1) % every:
             return
         x, y, z = self.arm.forward(positions)
         tip = self.tip
@@ -152,6 +167,13 @@ class IkNode(Node):
         values.update(self.drops.values())
         values['rejected_parameter_changes'] = self.guard.rejected
         self.diagnostics.publish(diagnostics_array(self, 'kinematics', level, message, values))
+
+    def destroy_node(self) -> None:
+        """Destroy the sampling helper node, then this one."""
+        if self.sampler is not None:
+            self.sampler.destroy_node()
+            self.sampler = None
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
