@@ -261,3 +261,18 @@ def test_actual_tip_is_the_forward_kinematics_of_the_recorded_joint_states(tmp_p
     result = analyze(tmp_path / 'bare')
     assert [round(lp.max_error_mm, 9) for lp in result.table.loops] == [0.2, 0.01]
     assert any('default arm' in text for text in result.run.warnings)
+
+
+def test_plot_envelope_keeps_every_peak_and_bounds_the_points():
+    from resonant_ctrl.analysis.plots import envelope
+    rng = np.random.default_rng(7)
+    t = np.arange(121_000) * 1e-3
+    y = rng.normal(size=t.size)
+    y[54_321], y[99_999] = 40.0, -40.0
+    tt, yy = envelope(t, y, 4000)
+    assert len(tt) == len(yy) <= 4000
+    assert yy.max() == 40.0 and yy.min() == -40.0
+    assert np.all(np.diff(tt) >= 0) and tt[0] == t[0]
+    short_t, short_y = envelope(t[:100], y[:100], 4000)
+    assert np.array_equal(short_t, t[:100])
+    assert np.array_equal(short_y, y[:100])

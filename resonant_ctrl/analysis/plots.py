@@ -23,6 +23,39 @@ PLOT_FILES = ('tip_path.png', 'tip_error.png', 'joint_errors.png', 'motor_voltag
               'control_period.png')
 
 _DPI = 110
+#: Most points drawn per line: a time series is drawn as its min and max per bucket (every peak
+#: is kept; at 1100 px per figure it looks the same), a path every k-th point. Drawing 121 000
+#: points per line took a third of `resonant-ctrl analyze` on a 5-loop bag.
+_MAX_POINTS = 4000
+
+
+def envelope(t: np.ndarray, y: np.ndarray,
+             max_points: int = _MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return a time series thinned for drawing: the min and the max of each bucket.
+
+    Parameters
+    ----------
+    t
+        Times, (N,), increasing.
+    y
+        Values, (N,).
+    max_points
+        Points to return at most (even).
+
+    Returns
+    -------
+    tuple[numpy.ndarray, numpy.ndarray]
+        ``(t, y)`` unchanged when ``N <= max_points``; else, per bucket of consecutive samples,
+        its first time twice with its minimum and maximum.
+
+    """
+    n = len(t)
+    if n <= max_points:
+        return t, y
+    starts = np.linspace(0, n, max_points // 2, endpoint=False).astype(np.intp)
+    low, high = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
+    return np.repeat(t[starts], 2), np.column_stack((low, high)).ravel()
 
 
 def _save(fig: Figure, path: Path) -> Path:
@@ -89,9 +122,11 @@ def plot_tip_path(aligned: Aligned, table: TrackingTable, path: Path) -> Path:
     gain = _nice(0.15 * extent / max_err)
     fig = Figure(figsize=(12, 5.2))
     left, right = fig.subplots(1, 2)
-    left.plot(ref[:, 0], ref[:, 1], 'k--', lw=1.2, label='reference')
-    right.plot(ref[:, 0], ref[:, 1], 'k--', lw=1.2, label='reference')
+    stride = max(1, len(ref) // _MAX_POINTS)
+    left.plot(ref[::stride, 0], ref[::stride, 1], 'k--', lw=1.2, label='reference')
+    right.plot(ref[::stride, 0], ref[::stride, 1], 'k--', lw=1.2, label='reference')
     for loop, part in _loop_slices(aligned.tip_t, table):
+        part = slice(part.start, part.stop, max(1, (part.stop - part.start) // _MAX_POINTS))
         left.plot(act[part, 0], act[part, 1], lw=0.9, label=f'actual, loop {loop.loop}')
         magnified = ref[part] + gain * (act[part] - ref[part])
         right.plot(magnified[:, 0], magnified[:, 1], lw=0.9,
@@ -113,7 +148,7 @@ def plot_tip_error(aligned: Aligned, table: TrackingTable, path: Path) -> Path:
     fig = Figure(figsize=(11, 4.5))
     ax = fig.subplots()
     err_mm = np.maximum(aligned.tip_error * 1e3, 1e-9)
-    ax.semilogy(aligned.tip_t, err_mm, lw=0.8, label='|actual − reference|')
+    ax.semilogy(*envelope(aligned.tip_t, err_mm), lw=0.8, label='|actual − reference|')
     for i, loop in enumerate(table.loops):
         end = min(loop.end_s, table.duration_s)
         ax.hlines(loop.max_error_mm, loop.start_s, end, colors='C1', lw=1.5,
@@ -137,7 +172,8 @@ def plot_joint_errors(aligned: Aligned, table: TrackingTable, path: Path) -> Pat
     if aligned.joint_error.size:
         for j in range(aligned.joint_error.shape[1]):
             name = aligned.joint_names[j] if j < len(aligned.joint_names) else f'joint {j + 1}'
-            ax.semilogy(aligned.joint_t, np.maximum(np.abs(aligned.joint_error[:, j]), 1e-15),
+            ax.semilogy(*envelope(aligned.joint_t,
+                                  np.maximum(np.abs(aligned.joint_error[:, j]), 1e-15)),
                         lw=0.8, label=name)
         ax.legend(fontsize=8)
     else:
@@ -159,7 +195,7 @@ def plot_motor_voltages(aligned: Aligned, table: TrackingTable, path: Path) -> P
     if aligned.voltage.size:
         for j in range(aligned.voltage.shape[1]):
             name = aligned.joint_names[j] if j < len(aligned.joint_names) else f'motor {j + 1}'
-            ax.plot(aligned.command_t, aligned.voltage[:, j], lw=0.8, label=name)
+            ax.plot(*envelope(aligned.command_t, aligned.voltage[:, j]), lw=0.8, label=name)
         ax.legend(fontsize=8)
     else:
         ax.text(0.5, 0.5, 'no /motor_commands', ha='center', transform=ax.transAxes)

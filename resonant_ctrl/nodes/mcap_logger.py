@@ -161,8 +161,6 @@ class McapLoggerNode(Node):
         self.create_timer(values['discovery_period'], self._discover)
         self._flush_interval = values['flush_interval']
         self._flushed = (0, time.monotonic())
-        if self._flush_interval > 0.0:
-            self.create_timer(max(self._flush_interval / 2, 0.05), self._flush_idle)
         self._thread = threading.Thread(target=self._record, name='mcap_logger-record',
                                         daemon=True)
         self._thread.start()
@@ -273,6 +271,8 @@ class McapLoggerNode(Node):
                     wait_set.add_guard_condition(self._wake.handle)
                     wait_set.wait(_WAIT_NS)
                 self._take(entries)
+                if self._flush_interval > 0.0:
+                    self._flush_idle()
             except Exception as err:  # noqa: B902 - keep recording; shutdown ends the loop
                 if self._stop or not context.ok():
                     break
@@ -331,10 +331,16 @@ class McapLoggerNode(Node):
         self.get_logger().error(f'recording failed: {err}; the bag keeps what was written '
                                 'before, later messages are not recorded')
 
-    # -- main-thread housekeeping ------------------------------------------------------
+    # -- housekeeping -----------------------------------------------------------------
 
     def _flush_idle(self) -> None:
-        """Close the open chunk when messages stopped before ``flush_interval`` of log time."""
+        """
+        Close the open chunk when messages stopped before ``flush_interval`` of log time.
+
+        Called by the recording thread, which is the only one that touches the writer until
+        the close: a signal (Ctrl-C) interrupts only the main thread, never a chunk half
+        written.
+        """
         writer = self.writer
         if writer is None or writer.closed:
             return
