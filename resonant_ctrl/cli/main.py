@@ -1,8 +1,9 @@
 """
 The ``resonant-ctrl`` umbrella command.
 
-Subcommands: ``design`` (controller design and robustness), and, where installed, ``run``
-(the node graph), ``analyze`` (bag analysis) and ``replay`` (bag replay).
+Subcommands: ``design`` (controller design and robustness), ``simulate`` (the closed loop
+without ROS), ``tune`` (λ and harmonics by simulation), ``params``, and, where installed,
+``run`` (the node graph), ``analyze`` (bag analysis) and ``replay`` (bag replay).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import sys
 from resonant_ctrl import __version__
 
 #: Subcommand modules; each has ``add_parser(subparsers)`` and ``run(args) -> int``.
-SUBCOMMANDS = ('design', 'simulate', 'run', 'analyze', 'replay', 'params')
+SUBCOMMANDS = ('design', 'simulate', 'tune', 'run', 'analyze', 'replay', 'params')
 
 
 def build_parser() -> argparse.ArgumentParser:
