@@ -14,7 +14,7 @@ import math
 from typing import Sequence
 
 import numpy as np
-from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
+from resonant_ctrl.controller.bank import BankSettings, ControllerBank
 from resonant_ctrl.kinematics.arm import ArmGeometry
 from resonant_ctrl.sim.motor import MotorBank, MotorModel
 from resonant_ctrl.trajectory.ellipse import Ellipse
@@ -134,31 +134,19 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
         allowed), or the design fails.
 
     """
-    from resonant_ctrl.graph.plan import load_params_file, node_parameters
-    from resonant_ctrl.params import (
-        arm_from, CONTROLLER, defaults, ellipse_from, JOINTS, MOTOR_SIM, spec_table)
+    from resonant_ctrl.config import bank_settings, effective_values, load_params_file
+    from resonant_ctrl.params import arm_from, CONTROLLER, ellipse_from, JOINTS, spec_table
 
     data = load_params_file(config)
-
-    def values(node: str, specs: list) -> dict:
-        table = spec_table(specs)
-        result = defaults(specs)
-        for name, value in node_parameters(data, node).items():
-            if name in table:
-                result[name] = table[name].validate(value)
-        return result
-
-    sim, ctrl = values('motor_sim', MOTOR_SIM), values('controller', CONTROLLER)
+    sim, ctrl = effective_values(data, 'motor_sim'), effective_values(data, 'controller')
     if harmonics is not None:
         ctrl['harmonics'] = spec_table(CONTROLLER)['harmonics'].validate(harmonics)
+    if lambda_factor is not None:
+        for j in JOINTS:
+            ctrl[f'{j}.lambda'] = lambda_factor * ctrl[f'{j}.T']
     ellipse, arm = ellipse_from(sim), arm_from(sim)
-    joints = tuple(JointTuning(
-        ctrl[f'{j}.K'], ctrl[f'{j}.T'], ctrl[f'{j}.gear_ratio'],
-        ctrl[f'{j}.lambda'] if lambda_factor is None else lambda_factor * ctrl[f'{j}.T'],
-        ctrl[f'{j}.voltage_limit']) for j in JOINTS)
     w0 = omega0 or (ctrl['omega0'] if ctrl['omega0'] > 0 else ellipse.omega0)
-    settings = BankSettings(joints, w0, ctrl['ts'], ctrl['method'], ctrl['anti_windup'],
-                            ctrl['harmonics'])
+    settings = bank_settings(ctrl, w0)
     motors = MotorBank([MotorModel(
         gain=sim[f'{j}.K'], time_constant=sim[f'{j}.T'], gear_ratio=sim[f'{j}.gear_ratio'],
         ts=sim['ts'], voltage_limit=sim['voltage_limit'],
