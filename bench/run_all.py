@@ -49,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         ('controller_step', ['controller_step.py']),
         ('discretisation', ['discretisation.py']),
         ('antiwindup', ['antiwindup.py']),
+        ('realism', ['realism.py']),
         ('executor', ['executor_idle.py']),
         ('realtime', ['realtime_loop.py']),
         ('lockstep', ['lockstep.py', '--keep-bag', str(bag)]),

@@ -201,6 +201,69 @@ def effective_values(data: dict[str, Any], node: str) -> dict[str, Any]:
     return values
 
 
+def set_parameter(data: dict[str, Any], node: str, name: str, value: Any) -> None:
+    """Set a dotted parameter in ``node``'s section, nested as in a hand-written file."""
+    tree = data.setdefault(node, {})
+    if tree.get('ros__parameters') is None:
+        tree['ros__parameters'] = {}
+    tree = tree['ros__parameters']
+    *groups, leaf = name.split('.')
+    for group in groups:
+        if not isinstance(tree.get(group), dict):
+            tree.pop(group, None)
+            tree[group] = {}
+        tree = tree[group]
+    tree[leaf] = value
+
+
+def parse_overrides(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """
+    Return ``-p`` assignments as ``{node: {name: value}}`` (``/**`` without a node).
+
+    Parameters
+    ----------
+    assignments
+        ``NODE:NAME:=VALUE`` or ``NAME:=VALUE`` (every node); VALUE is YAML.
+
+    Raises
+    ------
+    ValueError
+        For an assignment without ``:=`` or a value that is not YAML.
+
+    """
+    overrides: dict[str, dict[str, Any]] = {}
+    for assignment in assignments:
+        target, sep, text = assignment.partition(':=')
+        node, _, name = target.rpartition(':')
+        if not sep or not name:
+            raise ValueError(f'-p {assignment}: expected NODE:NAME:=VALUE or NAME:=VALUE')
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise ValueError(f'-p {assignment}: the value is not valid YAML: {error}') from None
+        overrides.setdefault(node.lstrip('/') or '/**', {})[name] = value
+    return overrides
+
+
+def apply_overrides(data: dict[str, Any], overrides: dict[str, dict[str, Any]] | None) -> None:
+    """
+    Check ``-p`` overrides (:func:`parse_overrides`) and set them in a params file's data.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown node or parameter, or a value out of its spec (the message names it).
+
+    """
+    if not overrides:
+        return
+    check_sections({node: {'ros__parameters': dict(values)}
+                    for node, values in overrides.items()}, '-p')
+    for node, values in overrides.items():
+        for name, value in values.items():
+            set_parameter(data, node, name, value)
+
+
 # -- the graph as a whole ---------------------------------------------------------------------
 
 

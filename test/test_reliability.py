@@ -710,15 +710,26 @@ class TestRealtimeStaleAndRestarts:
         probe.spin(0.5)
         assert len(probe.received['/motor_commands']) == count
         assert graph.trailing_zeros() >= 1, 'the simulator would hold the last command'
+        restart = len(probe.received['/diagnostics'])
         graph.start('motor_sim')
         graph.wait_for_control('control to resume with the restarted simulator')
+        # And the restarted simulator applies the commands (its subscription matched too).
+        probe.until(lambda: values_of(probe.status('motor_sim: simulation', restart)).get(
+            'voltages', '0 0 0') != '0 0 0', 'the restarted simulator to apply the commands')
 
     def test_a_killed_controller_leaves_zero_volts_and_its_restart_resumes(self, realtime_graph):
         graph, probe = realtime_graph, realtime_graph.probe
         graph.kill('controller')
         diagnostics = len(probe.received['/diagnostics'])
-        probe.until(lambda: probe.status('motor_sim: simulation', diagnostics, ERROR),
-                    'the simulator to apply zero volts')
+        try:
+            probe.until(lambda: probe.status('motor_sim: simulation', diagnostics, ERROR),
+                        'the simulator to apply zero volts')
+        except AssertionError as error:
+            last = values_of(probe.status('motor_sim: simulation', diagnostics))
+            raise AssertionError(
+                f'{error}; publishers of /motor_commands left: '
+                f'{probe.node.count_publishers("/motor_commands")}; the simulator says {last}'
+            ) from None
         status = probe.status('motor_sim: simulation', diagnostics, ERROR)
         assert 'no motor commands: zero volts applied' in status.message
         assert values_of(status)['voltages'] == '0 0 0'

@@ -54,3 +54,20 @@ def test_tune_command(capsys):
     assert 'ms_max must be a finite number > 1, got 1.0' in capsys.readouterr().err
     assert main(['tune', '--factors', '0', '--loops', '2']) == 2
     assert '--factors must be > 0, got 0.0' in capsys.readouterr().err
+
+
+def test_simulate_and_tune_take_overrides_as_run_does(capsys):
+    from resonant_ctrl.config import parse_overrides
+    from resonant_ctrl.sim.closed_loop import simulate_config
+    config = str(default_config())
+    ideal, period = simulate_config(config, 2)
+    coarse, _ = simulate_config(config, 2, overrides=parse_overrides(
+        ['motor_sim:encoder_counts_per_rev:=1024']))
+    # One count at joint 3 is 2 pi / (1024 * 140) rad: the sensor, not the controller, limits.
+    assert max(coarse.max_error_per_loop(period)[1:]) > 2 * max(
+        ideal.max_error_per_loop(period)[1:])
+    assert main(['simulate', '--loops', '2', '-p', 'motor_sim:encoder_count:=1']) == 2
+    assert "unknown parameter 'encoder_count'" in capsys.readouterr().err
+    assert main(['tune', '--factors', '10', '--harmonics', '1', '--loops', '2',
+                 '-p', 'motor_sim:noise_std:=-1']) == 2
+    assert 'noise_std' in capsys.readouterr().err

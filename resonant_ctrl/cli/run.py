@@ -18,11 +18,9 @@ from pathlib import Path
 import sys
 import tempfile
 
-from typing import Any
-
+from resonant_ctrl.config import parse_overrides
 from resonant_ctrl.graph import plan_graph, Supervisor
 from resonant_ctrl.params import MODES
-import yaml
 
 
 def default_config() -> Path:
@@ -63,30 +61,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument('--no-analysis', action='store_true', help='do not analyse the bag')
     parser.set_defaults(handler=run)
     return parser
-
-
-def parse_overrides(assignments: list[str]) -> dict[str, dict[str, Any]]:
-    """
-    Return ``-p`` assignments as ``{node: {name: value}}`` (``/**`` without a node).
-
-    Raises
-    ------
-    ValueError
-        For an assignment without ``:=`` or a value that is not YAML.
-
-    """
-    overrides: dict[str, dict[str, Any]] = {}
-    for assignment in assignments:
-        target, sep, text = assignment.partition(':=')
-        node, _, name = target.rpartition(':')
-        if not sep or not name:
-            raise ValueError(f'-p {assignment}: expected NODE:NAME:=VALUE or NAME:=VALUE')
-        try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            raise ValueError(f'-p {assignment}: the value is not valid YAML: {error}') from None
-        overrides.setdefault(node.lstrip('/') or '/**', {})[name] = value
-    return overrides
 
 
 def run(args: argparse.Namespace) -> int:

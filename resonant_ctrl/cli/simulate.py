@@ -34,6 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='override the controller parameter harmonics: resonant pairs at '
                              "k*omega0, k = 1..H (1 = the paper's controller, 2 also rejects "
                              'the second harmonic)')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
+                        help='override a parameter of the configuration as resonant-ctrl run '
+                             'does, e.g. -p motor_sim:encoder_counts_per_rev:=4096')
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.set_defaults(handler=run)
     return parser
@@ -41,6 +44,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Simulate and print the table; exit 2 on invalid input."""
+    from resonant_ctrl.config import parse_overrides
     from resonant_ctrl.sim.closed_loop import simulate_config
     if not args.loops > 0:
         print(f'resonant-ctrl simulate: error: --loops must be > 0, got {args.loops}',
@@ -48,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         result, period = simulate_config(args.config or default_config(), args.loops,
-                                         args.lambda_factor, args.omega0, args.harmonics)
+                                         args.lambda_factor, args.omega0, args.harmonics,
+                                         parse_overrides(args.param))
     except ValueError as error:
         print(f'resonant-ctrl simulate: error: {error}', file=sys.stderr)
         return 2

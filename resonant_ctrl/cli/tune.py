@@ -34,6 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='loops simulated per tuning, >= 2 (default 3)')
     parser.add_argument('--ms-max', type=float, default=DEFAULT_MS_MAX,
                         help='robustness bound on the sensitivity peak (default %(default)s)')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
+                        help='override a parameter of the configuration as resonant-ctrl run '
+                             'does, e.g. -p motor_sim:encoder_counts_per_rev:=4096')
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.set_defaults(handler=run)
     return parser
@@ -49,6 +52,7 @@ def _overrides(factor: float, harmonics: int, config: Path) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Sweep, print the table and the choice; exit 2 on invalid input, 1 if none is feasible."""
+    from resonant_ctrl.config import parse_overrides
     from resonant_ctrl.sim.tuning import best, sweep
     config = args.config or default_config()
     bad = [f for f in args.factors if not f > 0]
@@ -57,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     try:
-        candidates = sweep(config, args.factors, args.harmonics, args.loops, args.ms_max)
+        overrides = parse_overrides(args.param)
+        candidates = sweep(config, args.factors, args.harmonics, args.loops, args.ms_max,
+                           overrides)
     except ValueError as error:
         print(f'resonant-ctrl tune: error: {error}', file=sys.stderr)
         return 2
@@ -79,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
     print(f'\nbest: H = {choice.harmonics}, λ = {choice.lambda_factor:g} T: '
           f'{choice.steady_error_mm:.4g} mm from loop 2 (Ms {choice.ms:.3f}, peak '
           f'{choice.peak_voltage_v:.2f} V of {choice.voltage_limit_v:g} V)')
-    overrides = _overrides(choice.lambda_factor, choice.harmonics, config)
-    print(f'run it: resonant-ctrl run {overrides}')
+    tuned = _overrides(choice.lambda_factor, choice.harmonics, config)
+    given = ''.join(f' -p {assignment}' for assignment in args.param)
+    print(f'run it: resonant-ctrl run{given} {tuned}')
     return 0

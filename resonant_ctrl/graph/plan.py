@@ -18,8 +18,8 @@ import tempfile
 from typing import Any
 
 from resonant_ctrl.config import (
-    check_run_config, check_sections, ConfigError, effective_values, load_params_file,
-    node_parameters)
+    apply_overrides, check_run_config, check_sections, ConfigError, effective_values,
+    load_params_file, node_parameters, set_parameter)
 from resonant_ctrl.params import ellipse_from, MODES
 import yaml
 
@@ -70,21 +70,6 @@ class GraphPlan:
         return (f'only {self.bag_free / 2**20:.1f} MiB free for the bag {self.bag}; a run of '
                 f'{self.duration:.1f} s records about {need / 2**20:.1f} MiB: the disk will '
                 'fill up and the recording stop early')
-
-
-def _set(data: dict[str, Any], node: str, name: str, value: Any) -> None:
-    """Set a dotted parameter in ``node``'s section, nested as in a hand-written file."""
-    tree = data.setdefault(node, {})
-    if tree.get('ros__parameters') is None:
-        tree['ros__parameters'] = {}
-    tree = tree['ros__parameters']
-    *groups, leaf = name.split('.')
-    for group in groups:
-        if not isinstance(tree.get(group), dict):
-            tree.pop(group, None)
-            tree[group] = {}
-        tree = tree[group]
-    tree[leaf] = value
 
 
 def trajectory_period(data: dict[str, Any]) -> float:
@@ -200,27 +185,25 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
     ts = effective_values(data, 'motor_sim')['ts']
     # A whole number of steps, so that the simulator and the trajectory agree on the last one.
     duration = round(loops * period / ts) * ts
-    _set(data, '/**', 'mode', mode)
+    set_parameter(data, '/**', 'mode', mode)
     for node in SIM_TIME_NODES:
-        _set(data, node, 'use_sim_time', mode == 'lockstep')
-    _set(data, 'motor_sim', 'use_sim_time', False)
-    _set(data, 'motor_sim', 'duration', duration)
-    _set(data, 'trajectory', 'duration', duration)
+        set_parameter(data, node, 'use_sim_time', mode == 'lockstep')
+    set_parameter(data, 'motor_sim', 'use_sim_time', False)
+    set_parameter(data, 'motor_sim', 'duration', duration)
+    set_parameter(data, 'trajectory', 'duration', duration)
     subscribers = 2 + (1 if bag is not None else 0)
-    _set(data, 'motor_sim', 'wait_for_subscribers', subscribers)
+    set_parameter(data, 'motor_sim', 'wait_for_subscribers', subscribers)
     names = list(GRAPH_NODES)
     if bag is not None:
-        _set(data, LOGGER, 'bag_path', str(bag))
-        _set(data, LOGGER, 'use_sim_time', False)
+        set_parameter(data, LOGGER, 'bag_path', str(bag))
+        set_parameter(data, LOGGER, 'use_sim_time', False)
         names.insert(0, LOGGER)
-    for node, values in (overrides or {}).items():
-        for name, value in values.items():
-            _set(data, node, name, value)
+    apply_overrides(data, overrides)
     check_run_config(data, source, mode, duration)
     work_dir.mkdir(parents=True, exist_ok=True)
     params_file = work_dir / 'params.yaml'
     if bag is not None:
-        _set(data, LOGGER, 'run_config', str(params_file))
+        set_parameter(data, LOGGER, 'run_config', str(params_file))
     params_file.write_text(yaml.safe_dump(data, sort_keys=False))
     env = node_environment(domain_id)
     nodes = [NodeLaunch(name, [sys.executable, '-m', f'resonant_ctrl.nodes.{name}',

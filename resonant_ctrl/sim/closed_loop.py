@@ -103,8 +103,8 @@ def loops_to_steps(loops: float, period: float, ts: float) -> int:
 
 
 def simulate_config(config: str, loops: float, lambda_factor: float | None = None,
-                    omega0: float | None = None,
-                    harmonics: int | None = None) -> tuple[LoopRun, float]:
+                    omega0: float | None = None, harmonics: int | None = None,
+                    overrides: dict[str, dict] | None = None) -> tuple[LoopRun, float]:
     """
     Simulate the configuration of a params file (as ``resonant-ctrl run`` would start it).
 
@@ -121,6 +121,9 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
     harmonics
         If given, the number of resonant pairs (the controller parameter ``harmonics``, 1..2);
         else the file's.
+    overrides
+        ``{node: {name: value}}`` set on top of the file, as ``resonant-ctrl run -p`` does
+        (:func:`resonant_ctrl.config.parse_overrides`), e.g. the simulator's encoder.
 
     Returns
     -------
@@ -134,10 +137,12 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
         allowed), or the design fails.
 
     """
-    from resonant_ctrl.config import bank_settings, effective_values, load_params_file
+    from resonant_ctrl.config import (
+        apply_overrides, bank_settings, effective_values, load_params_file)
     from resonant_ctrl.params import arm_from, CONTROLLER, ellipse_from, JOINTS, spec_table
 
     data = load_params_file(config)
+    apply_overrides(data, overrides)
     sim, ctrl = effective_values(data, 'motor_sim'), effective_values(data, 'controller')
     if harmonics is not None:
         ctrl['harmonics'] = spec_table(CONTROLLER)['harmonics'].validate(harmonics)

@@ -76,14 +76,13 @@ class Candidate:
         return data
 
 
-def _robustness(config: str | os.PathLike, lambda_factor: float,
+def _robustness(data: dict[str, Any], lambda_factor: float,
                 harmonics: int) -> tuple[float, float]:
     """Return the largest Ms and Mp over the joints of a configuration's controllers."""
-    from resonant_ctrl.config import effective_values, load_params_file
+    from resonant_ctrl.config import effective_values
     from resonant_ctrl.controller import design_resonant, design_robustness, MotorPlant
     from resonant_ctrl.params import ellipse_from, JOINTS
 
-    data = load_params_file(config)
     controller = effective_values(data, 'controller')
     omega0 = controller['omega0']
     if omega0 <= 0.0:
@@ -99,7 +98,8 @@ def _robustness(config: str | os.PathLike, lambda_factor: float,
 
 
 def evaluate(config: str | os.PathLike, lambda_factor: float, harmonics: int = 1,
-             loops: float = 3.0, ms_max: float = DEFAULT_MS_MAX) -> Candidate:
+             loops: float = 3.0, ms_max: float = DEFAULT_MS_MAX,
+             overrides: dict[str, dict] | None = None) -> Candidate:
     """
     Simulate and analyse one tuning of a configuration.
 
@@ -115,6 +115,8 @@ def evaluate(config: str | os.PathLike, lambda_factor: float, harmonics: int = 1
         Trajectory loops to simulate, >= 2 (loop 1 is the start transient).
     ms_max
         Robustness bound on the sensitivity peak, > 1.
+    overrides
+        ``{node: {name: value}}`` on top of the file (``-p``), e.g. the simulator's encoder.
 
     Returns
     -------
@@ -127,7 +129,7 @@ def evaluate(config: str | os.PathLike, lambda_factor: float, harmonics: int = 1
         If a value is out of range or the design fails (the message names it).
 
     """
-    from resonant_ctrl.config import effective_values, load_params_file
+    from resonant_ctrl.config import apply_overrides, effective_values, load_params_file
     from resonant_ctrl.params import JOINTS
     from resonant_ctrl.sim.closed_loop import simulate_config
 
@@ -136,13 +138,15 @@ def evaluate(config: str | os.PathLike, lambda_factor: float, harmonics: int = 1
     if not (ms_max > 1.0 and math.isfinite(ms_max)):
         raise ValueError(f'ms_max must be a finite number > 1, got {ms_max}')
     run, period = simulate_config(str(config), loops, lambda_factor=lambda_factor,
-                                  harmonics=harmonics)
+                                  harmonics=harmonics, overrides=overrides)
     errors = tuple(e * 1e3 for e in run.max_error_per_loop(period))
     volts = np.abs(run.voltages)
     later = run.time >= period
-    controller = effective_values(load_params_file(config), 'controller')
+    data = load_params_file(config)
+    apply_overrides(data, overrides)
+    controller = effective_values(data, 'controller')
     limit = min(controller[f'{joint}.voltage_limit'] for joint in JOINTS)
-    ms, mp = _robustness(config, lambda_factor, harmonics)
+    ms, mp = _robustness(data, lambda_factor, harmonics)
     peak = float(volts.max())
     return Candidate(
         lambda_factor=float(lambda_factor), harmonics=int(harmonics), max_error_mm=errors,
@@ -153,7 +157,8 @@ def evaluate(config: str | os.PathLike, lambda_factor: float, harmonics: int = 1
 
 def sweep(config: str | os.PathLike, factors: Iterable[float] = DEFAULT_FACTORS,
           harmonics: Sequence[int] = (1, 2), loops: float = 3.0,
-          ms_max: float = DEFAULT_MS_MAX) -> list[Candidate]:
+          ms_max: float = DEFAULT_MS_MAX,
+          overrides: dict[str, dict] | None = None) -> list[Candidate]:
     """
     Evaluate every ``(λ / T, H)`` of a grid.
 
@@ -165,7 +170,7 @@ def sweep(config: str | os.PathLike, factors: Iterable[float] = DEFAULT_FACTORS,
         λ / T values, each > 0.
     harmonics
         Numbers of resonant pairs to try.
-    loops, ms_max
+    loops, ms_max, overrides
         As :func:`evaluate`.
 
     Returns
@@ -179,7 +184,7 @@ def sweep(config: str | os.PathLike, factors: Iterable[float] = DEFAULT_FACTORS,
         If a value is invalid or a design fails.
 
     """
-    return [evaluate(config, factor, h, loops, ms_max)
+    return [evaluate(config, factor, h, loops, ms_max, overrides)
             for h in harmonics for factor in sorted({float(f) for f in factors})]
 
 

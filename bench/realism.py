@@ -1,0 +1,41 @@
+"""
+Print what encoder quantisation and measurement noise do to the tracking (closed loop, no ROS).
+
+    .venv/bin/python bench/realism.py
+
+For the paper's tuning (H = 1, λ = 10 T), two resonant pairs at the same λ and the tuning
+``resonant-ctrl tune`` picks (H = 2, λ = 4 T): the largest tip error from loop 2 on, and the
+RMS of the voltage difference from the ideal-sensor run over loops 2 and 3 (the "chatter" the
+sensor puts on the motor voltage), for an encoder of N counts per motor revolution
+(``motor_sim`` ``encoder_counts_per_rev``) and for white noise on the measured motor angle
+(``noise_std``). The same as ``resonant-ctrl simulate -p motor_sim:encoder_counts_per_rev:=N``.
+"""
+
+import numpy as np
+from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.sim.closed_loop import simulate_config
+
+TUNINGS = ((1, 10.0), (2, 10.0), (2, 4.0))
+SENSORS = ((0, 0.0), (1024, 0.0), (4096, 0.0), (65536, 0.0), (0, 1e-3), (0, 1e-2))
+
+
+def main() -> None:
+    """Print the table."""
+    config = str(default_config())
+    print(f'{"H":>2} {"λ/T":>4} {"encoder":>8} {"noise [rad]":>11} {"loops 2+ [mm]":>14} '
+          f'{"u chatter RMS j1, j2, j3 [V]":>30}')
+    for harmonics, factor in TUNINGS:
+        ideal, period = simulate_config(config, 3, factor, None, harmonics)
+        later = ideal.time >= period
+        for counts, noise in SENSORS:
+            sensor = {'motor_sim': {'encoder_counts_per_rev': counts, 'noise_std': noise}}
+            run, _ = simulate_config(config, 3, factor, None, harmonics, sensor)
+            error = max(run.max_error_per_loop(period)[1:]) * 1e3
+            chatter = np.sqrt(np.mean((run.voltages[later] - ideal.voltages[later]) ** 2,
+                                      axis=0))
+            print(f'{harmonics:>2} {factor:>4g} {counts or "ideal":>8} {noise:>11g} '
+                  f'{error:>14.4g} {", ".join(f"{c:.3g}" for c in chatter):>30}')
+
+
+if __name__ == '__main__':
+    main()
