@@ -50,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         ('discretisation', ['discretisation.py']),
         ('antiwindup', ['antiwindup.py']),
         ('realism', ['realism.py']),
+        ('baselines', ['baselines.py']),
         ('executor', ['executor_idle.py']),
         ('realtime', ['realtime_loop.py']),
         ('lockstep', ['lockstep.py', '--keep-bag', str(bag)]),

@@ -37,6 +37,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
                         help='override a parameter of the configuration as resonant-ctrl run '
                              'does, e.g. -p motor_sim:encoder_counts_per_rev:=4096')
+    parser.add_argument('--baseline', choices=('pd', 'pid'), default=None,
+                        help='simulate the lambda-tuned PD or PID baseline of the same motors '
+                             'and lambda instead of the resonant controllers, for comparison')
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.set_defaults(handler=run)
     return parser
@@ -53,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         result, period = simulate_config(args.config or default_config(), args.loops,
                                          args.lambda_factor, args.omega0, args.harmonics,
-                                         parse_overrides(args.param))
+                                         parse_overrides(args.param), args.baseline)
     except ValueError as error:
         print(f'resonant-ctrl simulate: error: {error}', file=sys.stderr)
         return 2

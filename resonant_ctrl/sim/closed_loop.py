@@ -15,6 +15,7 @@ from typing import Sequence
 
 import numpy as np
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank
+from resonant_ctrl.controller.baseline import BaselineBank
 from resonant_ctrl.kinematics.arm import ArmGeometry
 from resonant_ctrl.sim.motor import MotorBank, MotorModel
 from resonant_ctrl.trajectory.ellipse import Ellipse
@@ -44,7 +45,8 @@ class LoopRun:
 
 
 def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors: MotorBank,
-             steps: int, start: Sequence[float] | None = None, elbow: str = 'up') -> LoopRun:
+             steps: int, start: Sequence[float] | None = None, elbow: str = 'up',
+             baseline: str | None = None) -> LoopRun:
     """
     Run the loop for ``steps`` steps of ``settings.ts``.
 
@@ -62,6 +64,9 @@ def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors:
         Initial joint angles; by default the IK of the reference at t = 0.
     elbow
         IK branch.
+    baseline
+        ``'pd'`` or ``'pid'``: the λ-tuned baseline controllers of the same motors and λ
+        (:mod:`resonant_ctrl.controller.baseline`) instead of the resonant ones.
 
     Returns
     -------
@@ -69,7 +74,7 @@ def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors:
         The signals.
 
     """
-    bank = ControllerBank(settings)
+    bank = ControllerBank(settings) if baseline is None else BaselineBank(baseline, settings)
     ts = settings.ts
     ts_ns = int(round(ts * 1e9))
     q0 = arm.inverse(ellipse.state(0.0).position, elbow=elbow) if start is None else start
@@ -104,7 +109,8 @@ def loops_to_steps(loops: float, period: float, ts: float) -> int:
 
 def simulate_config(config: str, loops: float, lambda_factor: float | None = None,
                     omega0: float | None = None, harmonics: int | None = None,
-                    overrides: dict[str, dict] | None = None) -> tuple[LoopRun, float]:
+                    overrides: dict[str, dict] | None = None,
+                    baseline: str | None = None) -> tuple[LoopRun, float]:
     """
     Simulate the configuration of a params file (as ``resonant-ctrl run`` would start it).
 
@@ -124,6 +130,8 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
     overrides
         ``{node: {name: value}}`` set on top of the file, as ``resonant-ctrl run -p`` does
         (:func:`resonant_ctrl.config.parse_overrides`), e.g. the simulator's encoder.
+    baseline
+        ``'pd'`` or ``'pid'`` to simulate the λ-tuned baseline controllers instead.
 
     Returns
     -------
@@ -163,5 +171,5 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
         start = list(arm.inverse(ellipse.state(0.0).position, elbow=sim['arm.elbow']))
     start = [q + offset for q, offset in zip(start, sim['initial_offset'])]
     steps = int(round(loops * ellipse.period / settings.ts))
-    run = simulate(ellipse, arm, settings, motors, steps, start, sim['arm.elbow'])
+    run = simulate(ellipse, arm, settings, motors, steps, start, sim['arm.elbow'], baseline)
     return run, ellipse.period
