@@ -55,6 +55,10 @@ class ControllerNode(Node):
         super().__init__('controller')
         self.values = declare_parameters(self, CONTROLLER)
         self.lockstep = self.values['mode'] == 'lockstep'
+        # The robustness figures of every design need scipy.optimize: import it now, so that
+        # the first design (when omega0 arrives, maybe while the loop runs) does not pause the
+        # node for the 0.4 s of the import.
+        import scipy.optimize  # noqa: F401
         self.topic_omega0 = math.nan
         self.bank: ControllerBank | None = None
         if self.values['omega0'] > 0.0:
@@ -117,10 +121,26 @@ class ControllerNode(Node):
         after = ('' if self.last_stamp is None
                  else f' after the cycle stamped {stamp_to_ns(self.last_stamp)} ns')
         self._log_design(f're-designed{after}')
+        self._resume_watch()
         if first:
             waiting, self.unanswered = self.unanswered, []
             for cycle in waiting:
                 self._answer(*cycle)
+
+    def _resume_watch(self) -> None:
+        """
+        Restart the input ages after a design: the node was busy, not the inputs.
+
+        A design with its robustness figures takes 10-50 ms, the first one 0.4 s (it imports
+        scipy.optimize); what arrived meanwhile is queued, and without this the watchdog would
+        take the node's own pause for stale setpoints and command zero volts.
+        """
+        if self.lockstep or not hasattr(self, 'setpoint_age'):
+            return
+        now = time.monotonic()
+        for age in (self.setpoint_age, self.state_age):
+            if age.last is not None and not age.stale:
+                age.last = now
 
     def _log_design(self, what: str) -> None:
         assert self.bank is not None
