@@ -4,9 +4,9 @@ Run the node processes of a plan: stream their logs, show progress, stop them in
 The run ends when the simulator finishes (its ``finished:`` line, then exit 0 after the planned
 number of steps). Then the graph is stopped (controller, trajectory, ik; the simulator is left
 to exit by itself) and the logger last, so that it records everything and finalises the bag.
-The controller is stopped as soon as the simulator says it has finished, not once its process
-has exited: that can take longer than the controller's ``stale_timeout``, and its watchdog
-would report the joint states stale (ERROR) at the end of every realtime run. Any node that
+In realtime mode the controller is stopped as soon as the simulator says it has finished, not
+once its process has exited: that can take longer than the controller's ``stale_timeout``, and
+its watchdog would report the joint states stale (ERROR) at the end of every realtime run. Any node that
 exits on its own before that is a failure: the others are stopped the same way and the run
 exits non-zero, naming the node.
 """
@@ -251,8 +251,10 @@ class Supervisor:
                 self._drain(0.1)
                 self._check_disk()
                 sim = self.processes['motor_sim'].poll()
-                if sim is None and self.sim_finished:
-                    break  # stop the controller now; the simulator is exiting by itself
+                if sim is None and self.sim_finished and self.plan.mode == 'realtime':
+                    # Stop the controller now, before its stale-state watchdog trips while the
+                    # simulator exits (lockstep has no watchdog: wait for the exit as before).
+                    break
                 if sim is not None:
                     if sim != 0:
                         self.failures.append(f'motor_sim {describe_exit(sim)}')
