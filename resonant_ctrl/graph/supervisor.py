@@ -6,9 +6,9 @@ number of steps). Then the graph is stopped (controller, trajectory, ik; the sim
 to exit by itself) and the logger last, so that it records everything and finalises the bag.
 In realtime mode the controller is stopped as soon as the simulator says it has finished, not
 once its process has exited: that can take longer than the controller's ``stale_timeout``, and
-its watchdog would report the joint states stale (ERROR) at the end of every realtime run. Any node that
-exits on its own before that is a failure: the others are stopped the same way and the run
-exits non-zero, naming the node.
+its watchdog would report the joint states stale (ERROR) at the end of every realtime run.
+Any node that exits on its own before that is a failure: the others are stopped the same way
+and the run exits non-zero, naming the node.
 """
 
 from __future__ import annotations
