@@ -266,6 +266,17 @@ def system_busy_seconds() -> float:
     return total / _CLK_TCK
 
 
+def steal_seconds() -> float:
+    """
+    Return the CPU time the hypervisor has given to other guests since boot [s] (``steal``).
+
+    From the ``cpu`` line of /proc/stat: the host's own accounting of the time this VM's
+    virtual CPUs were ready but not running, the noise no process of this machine shows.
+    """
+    fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
+    return int(fields[8]) / _CLK_TCK if len(fields) > 8 else 0.0
+
+
 def machine_busy(seconds: float = 1.0) -> float:
     """Return how many cores the machine's processes used over the next ``seconds``."""
     start, t0 = system_busy_seconds(), time.monotonic()
@@ -287,6 +298,7 @@ class ProcSampler:
         self.interval = interval
         self.samples: list[tuple[float, dict[str, tuple[float, int]]]] = []
         self.system: list[tuple[float, float]] = []
+        self.steal: list[tuple[float, float]] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -304,6 +316,7 @@ class ProcSampler:
         """Take one sample now."""
         now = time.monotonic()
         self.system.append((now, system_busy_seconds()))
+        self.steal.append((now, steal_seconds()))
         row = {}
         for name, pid in dict(self.pids()).items():
             cpu, rss = cpu_seconds(pid), rss_bytes(pid)
@@ -341,6 +354,13 @@ class ProcSampler:
             return None
         total = (inside[-1][1] - inside[0][1]) / (inside[-1][0] - inside[0][0])
         return max(0.0, total - sum(self.cpu_share(start, end).values()))
+
+    def stolen_cpu(self, start: float, end: float) -> float | None:
+        """Return the cores the hypervisor took for other guests between two times."""
+        inside = [(t, stolen) for t, stolen in self.steal if start <= t <= end]
+        if len(inside) < 2 or inside[-1][0] <= inside[0][0]:
+            return None
+        return (inside[-1][1] - inside[0][1]) / (inside[-1][0] - inside[0][0])
 
     def rss_series(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Return (times [s], RSS [bytes]) of one process."""
@@ -414,6 +434,7 @@ def run_pingpong(mode: str, count: int, domain_id: int, executor: str = 'events'
     end = rows[-1] if rows else start
     records['cpu_cores'] = sampler.cpu_share(max(start, end - span), end)
     records['other_cores'] = sampler.other_cpu(max(start, end - span), end)
+    records['stolen_cores'] = sampler.stolen_cpu(max(start, end - span), end)
     records['wall_s'] = span
     return records
 

@@ -88,6 +88,10 @@ def main(argv: list[str] | None = None) -> int:
                           graph['sampler'].other_cpu(*window), 'cores', floor.get('other_cores'),
                           note='every process on the machine (/proc/*/stat) minus the graph; '
                                'floor: the same during the ping-pong'))
+    figures.append(figure('CPU stolen by the hypervisor meanwhile (noise)',
+                          graph['sampler'].stolen_cpu(*window), 'cores',
+                          floor.get('stolen_cores'),
+                          note='steal time of /proc/stat: other guests on the host'))
     if bag_bytes is not None:
         figures.append(figure('bag size', bag_bytes / 2 ** 20, 'MiB',
                               note=f'{args.loops} loops, default compression (zstd)'))

@@ -125,7 +125,8 @@ def run_graph_probed(seconds: float, domain_id: int, record: bool, name: str,
 
 def cpu_figures(graph: dict[str, Any], window: tuple[float, float],
                 floor_cpu: dict[str, float] | None,
-                floor_other: float | None = None) -> tuple[list[dict], dict[str, float]]:
+                floor_other: float | None = None,
+                floor_stolen: float | None = None) -> tuple[list[dict], dict[str, float]]:
     """Return the CPU figures (per node and total) over the monotonic ``window``."""
     begin, end = window
     shares = graph['sampler'].cpu_share(begin, end - 0.5)
@@ -148,6 +149,11 @@ def cpu_figures(graph: dict[str, Any], window: tuple[float, float],
             begin, end - 0.5), 'cores', floor_other,
         note='every process on the machine (/proc/*/stat) minus the graph: other users and '
              'this driver; floor: the same during the ping-pong'))
+    figures.append(figure(
+        'CPU stolen by the hypervisor meanwhile (noise)', graph['sampler'].stolen_cpu(
+            begin, end - 0.5), 'cores', floor_stolen,
+        note='steal time of /proc/stat: other guests on the host; floor: the same during the '
+             'ping-pong'))
     return figures, shares
 
 
@@ -207,7 +213,8 @@ def realtime(args: argparse.Namespace) -> int:
                    note='topic_timing of the bag; floor: the ping timer'),
         ]
     window = tuple(stats['window_s'])
-    cpu, shares = cpu_figures(graph, window, floor['cpu_cores'], floor.get('other_cores'))
+    cpu, shares = cpu_figures(graph, window, floor['cpu_cores'], floor.get('other_cores'),
+                              floor.get('stolen_cores'))
     figures += cpu
     rss = {node: benchlib.rss_growth(*graph['sampler'].rss_series(node))
            for node in NODES if node in shares}
