@@ -38,18 +38,18 @@ class ConfigError(ValueError):
 # -- params files -----------------------------------------------------------------------------
 
 
-def _check_lists(tree: Any, path: Path, section: str, name: str = '') -> None:
+def _check_lists(tree: Any, source: str, section: str, name: str = '') -> None:
     """Raise if a list mixes types: rcl refuses such a file (one type per sequence)."""
     if isinstance(tree, dict):
         for key, value in tree.items():
-            _check_lists(value, path, section, f'{name}.{key}' if name else str(key))
+            _check_lists(value, source, section, f'{name}.{key}' if name else str(key))
     elif isinstance(tree, list) and tree:
         kinds = {type(item).__name__ for item in tree}
         if len(kinds) > 1:
             hint = (' (write 0.0, not 0, in a list of numbers)'
                     if kinds == {'int', 'float'} else '')
             raise ConfigError(
-                f'params file {path}: {section}: {name} = {tree!r} mixes '
+                f'{source}: {section}: {name} = {tree!r} mixes '
                 f'{" and ".join(sorted(kinds))} values; a ROS parameter list holds one '
                 f'type{hint}')
 
@@ -83,20 +83,38 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f'cannot read params file {path}: {error.strerror or error}') from None
     except UnicodeDecodeError:
         raise ConfigError(f'params file {path} is not a text file') from None
+    return parse_params(text, f'params file {path}')
+
+
+def parse_params(text: str, source: str) -> dict[str, Any]:
+    """
+    Parse the text of a ROS 2 params file (:func:`load_params_file` without the reading).
+
+    Parameters
+    ----------
+    text
+        The YAML.
+    source
+        How messages name it, e.g. ``'params file config/tracking.yaml'``.
+
+    Raises
+    ------
+    ConfigError
+        As :func:`load_params_file`.
+
+    """
     try:
         data = yaml.safe_load(text) or {}
     except yaml.YAMLError as error:
-        raise ConfigError(
-            f'params file {path} is not valid YAML: {_yaml_problem(error)}') from None
+        raise ConfigError(f'{source} is not valid YAML: {_yaml_problem(error)}') from None
     if not isinstance(data, dict):
-        raise ConfigError(f'params file {path} must map node names to ros__parameters')
+        raise ConfigError(f'{source} must map node names to ros__parameters')
     for node, section in data.items():
         if not isinstance(section, dict) or 'ros__parameters' not in section:
-            raise ConfigError(
-                f'params file {path}: entry {node!r} must contain a ros__parameters mapping')
+            raise ConfigError(f'{source}: entry {node!r} must contain a ros__parameters mapping')
         if not isinstance(section['ros__parameters'] or {}, dict):
-            raise ConfigError(f'params file {path}: {node}: ros__parameters must be a mapping')
-        _check_lists(section['ros__parameters'] or {}, path, str(node))
+            raise ConfigError(f'{source}: {node}: ros__parameters must be a mapping')
+        _check_lists(section['ros__parameters'] or {}, source, str(node))
     return data
 
 
@@ -245,9 +263,12 @@ def parse_overrides(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:
     return overrides
 
 
-def apply_overrides(data: dict[str, Any], overrides: dict[str, dict[str, Any]] | None) -> None:
+def apply_overrides(data: dict[str, Any], overrides: dict[str, dict[str, Any]] | None,
+                    source: str = '-p') -> None:
     """
     Check ``-p`` overrides (:func:`parse_overrides`) and set them in a params file's data.
+
+    ``source`` names them in the error messages.
 
     Raises
     ------
@@ -258,13 +279,25 @@ def apply_overrides(data: dict[str, Any], overrides: dict[str, dict[str, Any]] |
     if not overrides:
         return
     check_sections({node: {'ros__parameters': dict(values)}
-                    for node, values in overrides.items()}, '-p')
+                    for node, values in overrides.items()}, source)
     for node, values in overrides.items():
         for name, value in values.items():
             set_parameter(data, node, name, value)
 
 
 # -- the graph as a whole ---------------------------------------------------------------------
+
+
+def motor_bank(values: dict[str, Any]) -> Any:
+    """Return the :class:`~resonant_ctrl.sim.motor.MotorBank` of motor_sim parameter values."""
+    from resonant_ctrl.sim.motor import MotorBank, MotorModel
+    counts = values['encoder_counts_per_rev'] or None
+    return MotorBank([
+        MotorModel(gain=values[f'{j}.K'], time_constant=values[f'{j}.T'],
+                   gear_ratio=values[f'{j}.gear_ratio'], ts=values['ts'],
+                   voltage_limit=values['voltage_limit'], encoder_counts_per_rev=counts,
+                   noise_std=values['noise_std'], seed=values['seed'] + index)
+        for index, j in enumerate(JOINTS)])
 
 
 def start_joint_positions(values: dict[str, Any]) -> list[float]:

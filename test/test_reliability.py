@@ -28,11 +28,11 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from resonant_ctrl.bag.reader import BagReader
-from resonant_ctrl.config import bank_settings, effective_values, load_params_file
+from resonant_ctrl.config import (
+    bank_settings, effective_values, load_params_file, motor_bank, start_joint_positions)
 from resonant_ctrl.controller.bank import ControllerBank
 from resonant_ctrl.kinematics.arm import ArmGeometry
 from resonant_ctrl.nodes.common import REALTIME_STREAM_QOS
-from resonant_ctrl.nodes.motor_sim import motor_bank
 from resonant_ctrl.sim.closed_loop import simulate_config
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -545,8 +545,7 @@ def test_motor_sim_drops_bad_commands():
         kill_all(sim)
     values = effective_values(load_params_file(CONFIG), 'motor_sim')
     motors = motor_bank(values)
-    from resonant_ctrl.nodes.motor_sim import initial_joint_positions
-    motors.reset_joints(initial_joint_positions(values))
+    motors.reset_joints(start_joint_positions(values))
     for k, state in enumerate(states[:steps + 1]):
         assert stamp_ns(state) == k * MS
         assert list(state.position) == [m.measured_joint_position for m in motors.motors]

@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from resonant_ctrl.bag.qos import DURABILITY, load_yaml, QosProfileData, RELIABILITY
+from resonant_ctrl.bag.qos import DURABILITY, QosProfileData, RELIABILITY
 
 #: Name of the MCAP metadata record the recorder writes.
 RUN_CONFIG_RECORD = 'run_config'
@@ -117,7 +117,7 @@ def compatible(reliable: bool, transient_local: bool, profile: QosProfileData) -
 
 def load_params_file(path: str | os.PathLike) -> tuple[str, dict[str, Any]]:
     """
-    Read a ROS 2 params file.
+    Read a ROS 2 params file: its text (stored in the bag) and its data.
 
     Parameters
     ----------
@@ -127,79 +127,21 @@ def load_params_file(path: str | os.PathLike) -> tuple[str, dict[str, Any]]:
     Returns
     -------
     tuple[str, dict[str, Any]]
-        The text and the parsed document.
+        The text and the parsed document (:func:`resonant_ctrl.config.parse_params`).
 
     Raises
     ------
     ValueError
-        If the file cannot be read or is not a YAML mapping; the message names the path.
+        If the file cannot be read or is not a params file; the message names the path.
 
     """
+    from resonant_ctrl.config import parse_params
     try:
         text = Path(path).read_text(encoding='utf-8')
-    except OSError as err:
-        raise ValueError(f'cannot read run_config {path}: {err.strerror or err}') from None
-    try:
-        doc = load_yaml(text)
-    except ValueError as err:
-        raise ValueError(f'run_config {path} is not valid YAML: {err}') from None
-    if doc is None:
-        doc = {}
-    if not isinstance(doc, dict):
-        raise ValueError(f'run_config {path} is not a ROS 2 params file (no mapping at the top)')
-    return text, doc
-
-
-def _flatten(prefix: str, data: Mapping[str, Any], out: dict[str, Any]) -> None:
-    for key, value in data.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            _flatten(name + '.', value, out)
-        else:
-            out[name] = value
-
-
-def node_parameters(doc: Mapping[str, Any], node: str) -> dict[str, Any]:
-    """
-    Return the parameters a params file gives a node, flattened with dots.
-
-    Sections apply in file order when their key is ``/**``, ``**``, the node name, or a path
-    ending in ``/<node>`` (a namespaced node); later sections override earlier ones.
-
-    Parameters
-    ----------
-    doc
-        The parsed params file.
-    node
-        The node name, e.g. ``'controller'``.
-
-    Returns
-    -------
-    dict[str, Any]
-        ``{'joint1.K': 22.515, ...}``.
-
-    """
-    values: dict[str, Any] = {}
-    for key, section in doc.items():
-        key = str(key)
-        if key not in ('/**', '**', node) and not key.endswith('/' + node):
-            continue
-        if not isinstance(section, Mapping):
-            continue
-        params = section.get('ros__parameters')
-        if isinstance(params, Mapping):
-            _flatten('', params, values)
-    return values
-
-
-def _node_values(doc: Mapping[str, Any], node: str, specs: list) -> dict[str, Any]:
-    """Return the defaults of ``specs`` overridden (and validated) by the params file."""
-    given = node_parameters(doc, node)
-    values = {}
-    for spec in specs:
-        values[spec.name] = spec.validate(given[spec.name]) if spec.name in given \
-            else spec.default
-    return values
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f'cannot read run_config {path}: '
+                         f'{getattr(err, "strerror", None) or err}') from None
+    return text, parse_params(text, f'run_config {path}')
 
 
 def design_figures(doc: Mapping[str, Any]) -> dict[str, Any]:
@@ -229,14 +171,15 @@ def design_figures(doc: Mapping[str, Any]) -> dict[str, Any]:
         If a value is out of its range or the design fails.
 
     """
+    from resonant_ctrl.config import effective_values
     from resonant_ctrl.controller import design_resonant, design_robustness, MotorPlant
-    from resonant_ctrl.params import CONTROLLER, ellipse_from, JOINTS, TRAJECTORY
+    from resonant_ctrl.params import ellipse_from, JOINTS
 
-    controller = _node_values(doc, 'controller', CONTROLLER)
+    controller = effective_values(doc, 'controller')
     omega0 = controller['omega0']
     source = 'controller.omega0'
     if omega0 <= 0.0:
-        omega0 = float(ellipse_from(_node_values(doc, 'trajectory', TRAJECTORY)).omega0)
+        omega0 = float(ellipse_from(effective_values(doc, 'trajectory')).omega0)
         source = 'ellipse'
     harmonics = controller['harmonics']
     figures: dict[str, Any] = {'omega0': omega0, 'omega0_source': source,
@@ -325,12 +268,10 @@ def recorded_arm(record: Mapping[str, str]) -> Any | None:
         If the recorded params file is not valid YAML or its ``arm.*`` values are invalid.
 
     """
-    from resonant_ctrl.params import arm_from, IK
+    from resonant_ctrl.config import effective_values, parse_params
+    from resonant_ctrl.params import arm_from
 
     text = record.get('params_yaml')
     if not text:
         return None
-    doc = load_yaml(text)
-    if not isinstance(doc, dict):
-        raise ValueError('the recorded params file is not a ROS 2 params file')
-    return arm_from(_node_values(doc, 'ik', IK))
+    return arm_from(effective_values(parse_params(text, 'the recorded params file'), 'ik'))

@@ -27,24 +27,18 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy
 from rclpy.node import Node
-from resonant_ctrl.config import start_joint_positions
+from resonant_ctrl.config import motor_bank, start_joint_positions
 from resonant_ctrl.monitoring import (
     DropCounter, Freshness, joint_positions, joint_problem, point_problem, StampGate,
     VALUE_LIMIT)
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, JOINT_NAMES, ParameterGuard, run_node,
     set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, until_shutdown)
-from resonant_ctrl.params import JOINTS, MOTOR_SIM
-from resonant_ctrl.sim.motor import MotorBank, MotorModel
+from resonant_ctrl.params import MOTOR_SIM
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 EXIT_TIMEOUT = 3
-
-
-def initial_joint_positions(values: dict[str, Any]) -> list[float]:
-    """Return the start joint angles: the reference's start (by IK) unless configured."""
-    return start_joint_positions(values)
 
 
 def command_voltages(names: Any, effort: Any) -> tuple[float, float, float] | None:
@@ -66,17 +60,6 @@ def command_problem(names: Any, effort: Any) -> str:
     return joint_problem(names, effort) or 'range'
 
 
-def motor_bank(values: dict[str, Any]) -> MotorBank:
-    """Return the three motors described by the parameter values."""
-    counts = values['encoder_counts_per_rev'] or None
-    return MotorBank([
-        MotorModel(gain=values[f'{j}.K'], time_constant=values[f'{j}.T'],
-                   gear_ratio=values[f'{j}.gear_ratio'], ts=values['ts'],
-                   voltage_limit=values['voltage_limit'], encoder_counts_per_rev=counts,
-                   noise_std=values['noise_std'], seed=values['seed'] + index)
-        for index, j in enumerate(JOINTS)])
-
-
 class MotorSimNode(Node):
     """Closes the loop: applies motor voltages and publishes the joint states."""
 
@@ -89,7 +72,7 @@ class MotorSimNode(Node):
         self.lockstep = self.values['mode'] == 'lockstep'
         self.ts_ns = int(round(self.values['ts'] * 1e9))
         self.motors = motor_bank(self.values)
-        self.motors.reset_joints(initial_joint_positions(self.values))
+        self.motors.reset_joints(start_joint_positions(self.values))
         duration = self.values['duration']
         self.total_steps = int(round(duration / self.values['ts'])) if duration > 0 else 0
         self.step = 0

@@ -17,7 +17,7 @@ import numpy as np
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank
 from resonant_ctrl.controller.baseline import BaselineBank
 from resonant_ctrl.kinematics.arm import ArmGeometry
-from resonant_ctrl.sim.motor import MotorBank, MotorModel
+from resonant_ctrl.sim.motor import MotorBank
 from resonant_ctrl.trajectory.ellipse import Ellipse
 
 
@@ -146,30 +146,27 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
 
     """
     from resonant_ctrl.config import (
-        apply_overrides, bank_settings, effective_values, load_params_file)
-    from resonant_ctrl.params import arm_from, CONTROLLER, ellipse_from, JOINTS, spec_table
+        apply_overrides, bank_settings, effective_values, load_params_file, motor_bank,
+        start_joint_positions)
+    from resonant_ctrl.params import arm_from, ellipse_from, JOINTS
 
     data = load_params_file(config)
     apply_overrides(data, overrides)
-    sim, ctrl = effective_values(data, 'motor_sim'), effective_values(data, 'controller')
-    if harmonics is not None:
-        ctrl['harmonics'] = spec_table(CONTROLLER)['harmonics'].validate(harmonics)
+    # The run's own settings are -p overrides too, checked against the parameter specs.
+    controller = effective_values(data, 'controller')
+    given: dict[str, object] = {}
     if lambda_factor is not None:
-        for j in JOINTS:
-            ctrl[f'{j}.lambda'] = lambda_factor * ctrl[f'{j}.T']
+        given.update({f'{j}.lambda': lambda_factor * controller[f'{j}.T'] for j in JOINTS})
+    if harmonics is not None:
+        given['harmonics'] = harmonics
+    if omega0 is not None:
+        given['omega0'] = omega0
+    apply_overrides(data, {'controller': given}, 'the simulation settings')
+    sim, ctrl = effective_values(data, 'motor_sim'), effective_values(data, 'controller')
     ellipse, arm = ellipse_from(sim), arm_from(sim)
-    w0 = omega0 or (ctrl['omega0'] if ctrl['omega0'] > 0 else ellipse.omega0)
-    settings = bank_settings(ctrl, w0)
-    motors = MotorBank([MotorModel(
-        gain=sim[f'{j}.K'], time_constant=sim[f'{j}.T'], gear_ratio=sim[f'{j}.gear_ratio'],
-        ts=sim['ts'], voltage_limit=sim['voltage_limit'],
-        encoder_counts_per_rev=sim['encoder_counts_per_rev'] or None,
-        noise_std=sim['noise_std'], seed=sim['seed'] + i) for i, j in enumerate(JOINTS)])
-    if sim['use_initial_positions']:
-        start = sim['initial_positions']
-    else:
-        start = list(arm.inverse(ellipse.state(0.0).position, elbow=sim['arm.elbow']))
-    start = [q + offset for q, offset in zip(start, sim['initial_offset'])]
+    settings = bank_settings(ctrl, ctrl['omega0'] if ctrl['omega0'] > 0 else ellipse.omega0)
+    motors = motor_bank(sim)
+    start = start_joint_positions(sim)
     steps = int(round(loops * ellipse.period / settings.ts))
     run = simulate(ellipse, arm, settings, motors, steps, start, sim['arm.elbow'], baseline)
     return run, ellipse.period

@@ -76,27 +76,6 @@ class Candidate:
         return data
 
 
-def _robustness(data: dict[str, Any], lambda_factor: float,
-                harmonics: int) -> tuple[float, float]:
-    """Return the largest Ms and Mp over the joints of a configuration's controllers."""
-    from resonant_ctrl.config import effective_values
-    from resonant_ctrl.controller import design_resonant, design_robustness, MotorPlant
-    from resonant_ctrl.params import ellipse_from, JOINTS
-
-    controller = effective_values(data, 'controller')
-    omega0 = controller['omega0']
-    if omega0 <= 0.0:
-        omega0 = float(ellipse_from(effective_values(data, 'trajectory')).omega0)
-    ms = mp = 0.0
-    for joint in JOINTS:
-        plant = MotorPlant(K=controller[f'{joint}.K'], T=controller[f'{joint}.T'],
-                           gear_ratio=controller[f'{joint}.gear_ratio'])
-        figures = design_robustness(design_resonant(
-            plant, lam=lambda_factor * plant.T, omega0=omega0, harmonics=harmonics))
-        ms, mp = max(ms, figures.Ms.value), max(mp, figures.Mp.value)
-    return ms, mp
-
-
 def evaluate(config: str | os.PathLike, lambda_factor: float, harmonics: int = 1,
              loops: float = 3.0, ms_max: float = DEFAULT_MS_MAX,
              overrides: dict[str, dict] | None = None) -> Candidate:
@@ -129,6 +108,7 @@ def evaluate(config: str | os.PathLike, lambda_factor: float, harmonics: int = 1
         If a value is out of range or the design fails (the message names it).
 
     """
+    from resonant_ctrl.bag.recording import design_figures
     from resonant_ctrl.config import apply_overrides, effective_values, load_params_file
     from resonant_ctrl.params import JOINTS
     from resonant_ctrl.sim.closed_loop import simulate_config
@@ -137,16 +117,24 @@ def evaluate(config: str | os.PathLike, lambda_factor: float, harmonics: int = 1
         raise ValueError(f'loops must be >= 2 (loop 1 is the start transient), got {loops}')
     if not (ms_max > 1.0 and math.isfinite(ms_max)):
         raise ValueError(f'ms_max must be a finite number > 1, got {ms_max}')
-    run, period = simulate_config(str(config), loops, lambda_factor=lambda_factor,
-                                  harmonics=harmonics, overrides=overrides)
-    errors = tuple(e * 1e3 for e in run.max_error_per_loop(period))
-    volts = np.abs(run.voltages)
-    later = run.time >= period
     data = load_params_file(config)
     apply_overrides(data, overrides)
     controller = effective_values(data, 'controller')
+    # The tuning is one more set of -p overrides: the simulation and the design figures
+    # (those the recorder stores in a bag) read the same configuration.
+    tuning = {f'{joint}.lambda': lambda_factor * controller[f'{joint}.T'] for joint in JOINTS}
+    tuning['harmonics'] = harmonics
+    tuned = {node: dict(values) for node, values in (overrides or {}).items()}
+    tuned.setdefault('controller', {}).update(tuning)
+    apply_overrides(data, {'controller': tuning}, 'the tuning')
+    figures = design_figures(data)
+    ms = max(figures[joint]['Ms'] for joint in JOINTS)
+    mp = max(figures[joint]['Mp'] for joint in JOINTS)
+    run, period = simulate_config(str(config), loops, overrides=tuned)
+    errors = tuple(e * 1e3 for e in run.max_error_per_loop(period))
+    volts = np.abs(run.voltages)
+    later = run.time >= period
     limit = min(controller[f'{joint}.voltage_limit'] for joint in JOINTS)
-    ms, mp = _robustness(data, lambda_factor, harmonics)
     peak = float(volts.max())
     return Candidate(
         lambda_factor=float(lambda_factor), harmonics=int(harmonics), max_error_mm=errors,
