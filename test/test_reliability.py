@@ -32,7 +32,7 @@ from resonant_ctrl.config import (
     bank_settings, effective_values, load_params_file, motor_bank, start_joint_positions)
 from resonant_ctrl.controller.bank import ControllerBank
 from resonant_ctrl.kinematics.arm import ArmGeometry
-from resonant_ctrl.nodes.common import REALTIME_STREAM_QOS
+from resonant_ctrl.nodes.common import REALTIME_STREAM_QOS, STREAM_QOS
 from resonant_ctrl.sim.closed_loop import simulate_config
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -43,10 +43,8 @@ pytestmark = pytest.mark.graph
 
 CONFIG = ROOT / 'config' / 'tracking.yaml'
 JOINTS = ['joint1', 'joint2', 'joint3']
-#: What the probe publishes and subscribes with: reliable, transient local, deep.
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                 reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: What the probe publishes and subscribes with: the lockstep streams' QoS.
+QOS = STREAM_QOS
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)

@@ -52,15 +52,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='ROS_DOMAIN_ID for the graph, 0..232 (default: inherit '
                              'ROS_DOMAIN_ID, else 0); discovery stays on this host unless '
                              'ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise (docs/network.md)')
-    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
-                        help='override a parameter of one node (NAME:=VALUE for every node); '
-                             'VALUE is YAML, e.g. -p controller:joint2.lambda:=0.03; '
-                             'repeatable')
+    add_override_argument(parser)
     parser.add_argument('--report', type=Path, default=None,
                         help='analysis output folder (default: <bag>_report)')
     parser.add_argument('--no-analysis', action='store_true', help='do not analyse the bag')
     parser.set_defaults(handler=run)
     return parser
+
+
+def add_override_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``-p NODE:NAME:=VALUE`` (:func:`resonant_ctrl.config.parse_overrides`) to a command."""
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
+                        help='override a parameter of one node (NAME:=VALUE for every node); '
+                             'VALUE is YAML, e.g. -p controller:joint2.lambda:=0.03 or -p '
+                             'motor_sim:encoder_counts_per_rev:=4096; repeatable')
 
 
 def run(args: argparse.Namespace) -> int:

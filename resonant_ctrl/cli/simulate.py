@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 import sys
 
-from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.cli.run import add_override_argument, default_config
 from resonant_ctrl.paper import TABLE1_MM
 
 
@@ -34,9 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='override the controller parameter harmonics: resonant pairs at '
                              "k*omega0, k = 1..H (1 = the paper's controller, 2 also rejects "
                              'the second harmonic)')
-    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
-                        help='override a parameter of the configuration as resonant-ctrl run '
-                             'does, e.g. -p motor_sim:encoder_counts_per_rev:=4096')
+    add_override_argument(parser)
     parser.add_argument('--baseline', choices=('pd', 'pid'), default=None,
                         help='simulate the lambda-tuned PD or PID baseline of the same motors '
                              'and lambda instead of the resonant controllers, for comparison')

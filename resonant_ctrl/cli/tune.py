@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 import sys
 
-from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.cli.run import add_override_argument, default_config
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -34,9 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='loops simulated per tuning, >= 2 (default 3)')
     parser.add_argument('--ms-max', type=float, default=DEFAULT_MS_MAX,
                         help='robustness bound on the sensitivity peak (default %(default)s)')
-    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
-                        help='override a parameter of the configuration as resonant-ctrl run '
-                             'does, e.g. -p motor_sim:encoder_counts_per_rev:=4096')
+    add_override_argument(parser)
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.set_defaults(handler=run)
     return parser

@@ -190,16 +190,25 @@ class ControllerNode(Node):
     def _reject(self, input_name: str, msg: JointState) -> None:
         self._drop(input_name, joint_problem(msg.name, msg.position) or 'range')
 
-    def _on_setpoint(self, msg: JointState) -> None:
-        setpoint = joint_positions(msg.name, msg.position)
-        if setpoint is None:
-            self._reject('setpoints', msg)
-            return
+    def _accepted(self, input_name: str, msg: JointState,
+                  gate: StampGate) -> tuple[tuple[float, float, float], int] | None:
+        """Return a message's joint positions and stamp, or drop and count it."""
+        values = joint_positions(msg.name, msg.position)
+        if values is None:
+            self._reject(input_name, msg)
+            return None
         stamp = stamp_to_ns(msg.header.stamp)
-        problem = self.setpoint_gate.check(stamp)
+        problem = gate.check(stamp)
         if problem:
-            self._drop('setpoints', problem, f'stamp {stamp} ns')
+            self._drop(input_name, problem, f'stamp {stamp} ns')
+            return None
+        return values, stamp
+
+    def _on_setpoint(self, msg: JointState) -> None:
+        accepted = self._accepted('setpoints', msg, self.setpoint_gate)
+        if accepted is None:
             return
+        setpoint, stamp = accepted
         if not self.lockstep:
             self.latest_setpoint = setpoint
             if self.setpoint_age.seen(time.monotonic()):
@@ -212,15 +221,10 @@ class ControllerNode(Node):
             self._answer(msg.header.stamp, setpoint, state)
 
     def _on_state(self, msg: JointState) -> None:
-        state = joint_positions(msg.name, msg.position)
-        if state is None:
-            self._reject('states', msg)
+        accepted = self._accepted('states', msg, self.state_gate)
+        if accepted is None:
             return
-        stamp = stamp_to_ns(msg.header.stamp)
-        problem = self.state_gate.check(stamp)
-        if problem:
-            self._drop('states', problem, f'stamp {stamp} ns')
-            return
+        state, stamp = accepted
         if not self.lockstep:
             now = time.monotonic()
             if self.state_age.seen(now):
