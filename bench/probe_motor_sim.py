@@ -83,7 +83,7 @@ def main(args: list[str] | None = None) -> int:
         made.append(ProbedMotorSim())
         return made[0]
 
-    code = run_node(factory, args)
+    code = run_node(factory, args, exit_process=False)  # the records are saved after
     out = os.environ.get('BENCH_PROBE_OUT')
     if made and out:
         made[0].save(out)

@@ -30,7 +30,8 @@ def test_node_exits_cleanly_on_signal(name, sig):
     else:
         wait_for_line(process, NODES[name])
     assert process.poll() is None, process.stdout.read()
-    assert stop(process, sig) == 0
+    code = stop(process, sig)
+    assert code == 0, f'exit {code}; output after start-up:\n{process.stdout.read()}'
 
 
 SET_PARAMETERS = textwrap.dedent("""

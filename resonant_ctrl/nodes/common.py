@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 from typing import Any, Callable, Sequence
 
@@ -196,9 +197,17 @@ def make_executor() -> Any:
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
-             name: str | None = None, specs: Sequence[ParamSpec] | None = None) -> int:
+             name: str | None = None, specs: Sequence[ParamSpec] | None = None,
+             exit_process: bool = True) -> int:
     """
     Create the node, spin it until shutdown, and clean up; return the exit code.
+
+    With ``exit_process`` (the nodes' ``main``) the process ends here, by ``os._exit`` once
+    everything is closed and the output flushed: the Kilted EventsExecutor's destructor
+    sometimes aborts the process after a signal ("Destroying callback manager with callbacks
+    remaining", SIGABRT; measured 2 in 10 runs of the 8 signal tests of test_nodes.py, 1 in
+    20 with the executor shut down first), and nothing is left for the interpreter's own
+    teardown to do.
 
     SIGINT and SIGTERM shut the context down (rclpy's signal handlers); a node that finishes
     by itself sets ``node.exit_code`` and calls ``rclpy.shutdown()``. With ``name`` and
@@ -220,6 +229,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
               file=sys.stderr)
         return 2
     node = None
+    executor = None
     code = 0
     try:
         node = factory()
@@ -239,8 +249,19 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         if rclpy.ok():
             raise
     finally:
+        if executor is not None:
+            # Before the node goes, so that no callback of it stays registered.
+            try:
+                executor.remove_node(node)
+                executor.shutdown()
+            except Exception as error:  # noqa: B902 - report, and still destroy the node
+                print(f'[WARN] {name or "node"}: executor shutdown: {error}', file=sys.stderr)
         if node is not None:
             node.destroy_node()  # may set exit_code (the recorder closes its bag here)
             code = code or getattr(node, 'exit_code', 0)
         rclpy.try_shutdown()
+    if exit_process:  # not reached while an exception propagates: its traceback is printed
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
