@@ -188,8 +188,16 @@ class _Player:
         msg.clock.sec, msg.clock.nanosec = divmod(nanoseconds, 1_000_000_000)
         self.clock_publisher.publish(msg)
 
-    def close(self) -> None:
+    def close(self, ack_timeout: float = 2.0) -> None:
+        """Wait until the subscribers acknowledged what was published, then shut down."""
+        from rclpy.duration import Duration
+        deadline = time.monotonic() + ack_timeout
         try:
+            # A reliable message still in flight is lost when its publisher goes.
+            for publisher in [*self.publishers.values(), self.clock_publisher]:
+                left = deadline - time.monotonic()
+                if publisher is not None and left > 0 and self.ok():
+                    publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
             self.node.destroy_node()
         finally:
             self.rclpy.try_shutdown()
