@@ -10,7 +10,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH),)
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all venv demo test lint bench clean
+.PHONY: all venv demo test lint bench bench-smoke clean
 
 all: test
 
@@ -43,6 +43,11 @@ SOAK ?= 0
 
 bench: $(STAMP)
 	$(PY) bench/run_all.py --soak $(SOAK)
+
+# Every benchmark with tiny counts, results in a temporary folder (never bench/results): each
+# must run and write what bench/schema.py lists. About 2 minutes; `make test` runs it too.
+bench-smoke: $(STAMP)
+	$(PY) bench/smoke.py
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache out

@@ -1,11 +1,11 @@
 """
 Analysis speed: ``resonant-ctrl analyze BAG`` on a 5-loop bag against reading it with rosbags.
 
-    .venv/bin/python bench/analysis.py [--bag DIR] [--repeat 2]
+    .venv/bin/python bench/analysis.py [--bag DIR] [--repeat 2] [--loops 5]
 
 The bag: ``--bag`` (``make bench`` passes the 5-loop lockstep bag that ``bench/lockstep.py``
-recorded), else a fresh 5-loop lockstep run recorded by ``mcap_logger``, else (no logger) the
-synthetic 5-loop run of ``test/bagutil.py`` written with ``BagWriter``.
+recorded), else a fresh ``--loops``-loop lockstep run recorded by ``mcap_logger``, else (no
+logger) the synthetic run of ``test/bagutil.py`` written with ``BagWriter``.
 
 Each command runs as a fresh process, as a user types it (the ROS wheels' bootstrap re-exec
 included), best of ``--repeat``: ``resonant-ctrl analyze BAG --out DIR`` (Table 1, timing,
@@ -70,19 +70,20 @@ def best_wall(command: list[str], repeat: int, before: Any = None) -> tuple[floa
     return best, out
 
 
-def make_bag(work: Path) -> tuple[Path, str]:
-    """Return a 5-loop bag and how it was made."""
-    bag = work / 'bag5'
+def make_bag(work: Path, loops: int = 5) -> tuple[Path, str]:
+    """Return a ``loops``-loop bag and how it was made."""
+    bag = work / f'bag{loops}'
     if benchlib.logger_available():
-        graph = benchlib.run_graph('lockstep', 5, benchlib.domain('lockstep'), bag=bag,
+        graph = benchlib.run_graph('lockstep', loops, benchlib.domain('lockstep'), bag=bag,
                                    log_path=benchlib.LOGS / 'analysis_record.log')
         if graph['code'] == 0:
-            return bag, 'recorded: 5-loop lockstep run with mcap_logger'
+            return bag, f'recorded: {loops}-loop lockstep run with mcap_logger'
         shutil.rmtree(bag, ignore_errors=True)
     sys.path.insert(0, str(benchlib.ROOT / 'test'))
     from bagutil import write_synthetic_run
-    write_synthetic_run(bag, loops=5.0)
-    return bag, 'synthetic: test/bagutil.py write_synthetic_run(loops=5) (no mcap_logger)'
+    write_synthetic_run(bag, loops=float(loops))
+    return bag, (f'synthetic: test/bagutil.py write_synthetic_run(loops={loops}) '
+                 '(no mcap_logger)')
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,14 +91,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--bag', type=Path, default=None)
     parser.add_argument('--repeat', type=int, default=2)
+    parser.add_argument('--loops', type=int, default=5,
+                        help='loops of the bag recorded when --bag is not given')
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix='bench_analysis_'))
     try:
         if args.bag is not None and args.bag.is_dir():
             bag, origin = args.bag, f'given: {args.bag}'
         else:
-            print('[analysis] recording a 5-loop bag', flush=True)
-            bag, origin = make_bag(work)
+            print(f'[analysis] recording a {args.loops}-loop bag', flush=True)
+            bag, origin = make_bag(work, args.loops)
         size = sum(f.stat().st_size for f in bag.iterdir() if f.is_file())
         out = work / 'report'
 

@@ -1,7 +1,8 @@
 """
 Shared helpers of the benchmarks: figures and results files, ROS environment, /proc sampling.
 
-Every benchmark writes ``bench/results/<name>.json``: a JSON list of figures, each an object
+Every benchmark writes ``bench/results/<name>.json`` (or ``$BENCH_RESULTS/<name>.json``: see
+:data:`RESULTS`): a JSON list of figures, each an object (:data:`FIGURE_FIELDS`)
 
 ``name, value, unit``
     the measured figure;
@@ -15,7 +16,8 @@ Every benchmark writes ``bench/results/<name>.json``: a JSON list of figures, ea
 ``note``
     how it was measured, or what limits it.
 
-Context (machine, raw statistics, logs) goes to ``bench/results/details/<name>.json``.
+Context (machine, raw statistics, logs) goes to ``bench/results/details/<name>.json``. The keys
+each benchmark writes are listed in ``bench/schema.py`` (checked by ``make bench-smoke``).
 """
 
 from __future__ import annotations
@@ -36,7 +38,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / 'bench'
-RESULTS = BENCH / 'results'
+#: Where the results go: ``bench/results`` (the committed figures of full runs), or the folder
+#: ``$BENCH_RESULTS`` names (``bench/smoke.py`` points it to a temporary one).
+RESULTS = Path(os.environ.get('BENCH_RESULTS') or BENCH / 'results')
 DETAILS = RESULTS / 'details'
 LOGS = RESULTS / 'logs'
 PYTHON = sys.executable
@@ -46,7 +50,9 @@ _CLK_TCK = os.sysconf('SC_CLK_TCK')
 _PAGE = os.sysconf('SC_PAGE_SIZE')
 
 #: Offsets from BENCH_DOMAIN_BASE (default 210) of each benchmark's ROS domain: never the
-#: same domain for two runs that may overlap (the graph tests use 150..189).
+#: same domain for two runs that may overlap (the graph tests use 150..189). ``BENCH_DOMAIN``
+#: puts every benchmark in that one domain instead (``bench/smoke.py``, which runs them one at a
+#: time in a domain it has leased).
 DOMAIN_OFFSETS = {
     'realtime_floor': 0, 'realtime': 1, 'lockstep_floor': 2, 'lockstep': 3,
     'logger_floor': 4, 'logger': 5, 'soak': 6, 'executor': 7, 'controller': 8,
@@ -54,11 +60,15 @@ DOMAIN_OFFSETS = {
 
 
 def domain(name: str) -> int:
-    """Return the ROS_DOMAIN_ID of benchmark ``name`` (BENCH_DOMAIN_BASE + its offset)."""
-    base = int(os.environ.get('BENCH_DOMAIN_BASE', '210'))
-    value = base + DOMAIN_OFFSETS[name]
+    """Return the ROS_DOMAIN_ID of benchmark ``name`` ($BENCH_DOMAIN, else the base + offset)."""
+    offset = DOMAIN_OFFSETS[name]
+    if os.environ.get('BENCH_DOMAIN'):
+        value, origin = int(os.environ['BENCH_DOMAIN']), 'BENCH_DOMAIN'
+    else:
+        base = int(os.environ.get('BENCH_DOMAIN_BASE', '210'))
+        value, origin = base + offset, f'BENCH_DOMAIN_BASE={base}'
     if not 0 <= value <= 232:
-        raise ValueError(f'ROS_DOMAIN_ID {value} out of range (BENCH_DOMAIN_BASE={base})')
+        raise ValueError(f'ROS_DOMAIN_ID {value} out of range ({origin})')
     return value
 
 
@@ -77,6 +87,13 @@ def ros_env(domain_id: int, **extra: str) -> dict[str, str]:
 
 
 # -- figures ------------------------------------------------------------------------------
+
+#: The fields of every figure, in the order :func:`figure` writes them.
+FIGURE_FIELDS = ('name', 'value', 'unit', 'floor', 'ratio', 'target', 'target_on', 'comparison',
+                 'met', 'note')
+#: The keys :func:`write_results` puts first in every details file.
+CONTEXT_KEYS = ('benchmark', 'finished', 'machine')
+
 
 def _clean(value: Any) -> Any:
     """Return ``value`` as plain JSON data (numpy scalars to Python, NaN/inf to ``None``)."""
@@ -190,6 +207,22 @@ def write_results(name: str, figures: Sequence[dict[str, Any]],
         tmp.write_text(json.dumps(_clean(data), indent=1, ensure_ascii=False) + '\n')
         tmp.replace(target)
     return path
+
+
+def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
+    """
+    Write the rows of a printed table as JSON ``{"rows": [...]}`` to ``path`` (``--out``).
+
+    For the benchmarks that only print a table (``discretisation.py``, ``antiwindup.py``,
+    ``realism.py``, ``baselines.py``): one object per printed line, keyed as listed in
+    ``bench/schema.py``. Written to a ``.tmp`` file first and renamed.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(target.name + '.tmp')
+    tmp.write_text(json.dumps({'rows': _clean(list(rows))}, indent=1, ensure_ascii=False) + '\n')
+    tmp.replace(target)
+    return target
 
 
 def print_figures(title: str, figures: Iterable[dict[str, Any]]) -> None:
@@ -394,18 +427,24 @@ def logger_available() -> bool:
 
 def run_pingpong(mode: str, count: int, domain_id: int, executor: str = 'events',
                  period: float = 1e-3, timeout: float | None = None, qos: str = 'stream',
-                 env: dict[str, str] | None = None, timer: str = 'executor') -> dict[str, Any]:
+                 env: dict[str, str] | None = None, timer: str = 'executor',
+                 rt_priority: int | None = None) -> dict[str, Any]:
     """
     Run ``bench/pingpong.py`` (pong, then ping) in ``domain_id``; return the ping's records.
 
     The records get ``cpu_cores`` (per side, over the ping's measured span, from /proc) and
-    ``wall_s`` (the span of the measured cycles).
+    ``wall_s`` (the span of the measured cycles). ``rt_priority`` (default: the realtime
+    graph's critical pair's in realtime, none in lockstep) puts both sides on SCHED_FIFO.
     """
+    if rt_priority is None:
+        from resonant_ctrl.params import CRITICAL_PRIORITY
+        rt_priority = CRITICAL_PRIORITY if mode == 'realtime' else 0
     import subprocess
     import tempfile
     env = ros_env(domain_id, **(env or {}))
     script = str(BENCH / 'pingpong.py')
-    options = ['--executor', executor, '--qos', qos, '--mode', mode]  # the mode sets the QoS
+    options = ['--executor', executor, '--qos', qos, '--mode', mode,  # the mode sets the QoS
+               '--rt-priority', str(rt_priority)]
     if timeout is None:
         timeout = 60.0 + count * period * 3
     with tempfile.TemporaryDirectory(prefix='bench_pingpong_') as work:

@@ -56,6 +56,9 @@ def lockstep(loops: int, record: bool = True, **options: Any) -> dict[str, Any]:
                                    sample_interval=0.5, **options)
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    if graph['code'] != 0 or graph['rtf'] is None:
+        raise RuntimeError(f'the lockstep graph failed (code {graph["code"]}); see '
+                           f'{benchlib.LOGS / "graph_variant.log"}')
     ready, done = graph['log'].find('graph ready'), graph['log'].find('finished: ')
     window = (ready[0], done[0]) if ready and done else (0.0, math.inf)
     shares = graph['sampler'].cpu_share(*window)
@@ -72,10 +75,16 @@ def realtime(seconds: float, record: bool = True, **options: Any) -> dict[str, A
         graph = benchlib.run_graph('realtime', loops, benchlib.domain('realtime'),
                                    bag=work / 'bag' if record else None, probe_out=probe,
                                    log_path=benchlib.LOGS / 'graph_variant.log', **options)
+        if graph['code'] != 0 or not probe.is_file():
+            raise RuntimeError(f'the realtime graph failed (code {graph["code"]}); see '
+                               f'{benchlib.LOGS / "graph_variant.log"}')
         records = benchlib.load_probe(probe)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     stats = benchlib.realtime_records_stats(records, 3.0)
+    if not stats.get('cycles'):
+        raise RuntimeError('no answered cycle in the steady state of the realtime graph; see '
+                           f'{benchlib.LOGS / "graph_variant.log"}')
     begin, end = stats['window_s']
     shares = graph['sampler'].cpu_share(begin, end - 0.5)
     return {'on_time': 100 * stats['on_time_share'], 'p50': stats['latency_us']['p50'],

@@ -3,12 +3,14 @@ Recorder throughput: the highest message rate mcap_logger records with zero drop
 
     .venv/bin/python bench/logger_throughput.py [--hold 30] [--floor-hold 5]
         [--types joint_state,point_stamped] [--compressions zstd,none]
+        [--start 4000] [--level-seconds 2] [--max-rate R] [--writer-messages 200000]
 
 For each message size (JointState-sized, 132 bytes of CDR, and PointStamped-sized, 52 bytes)
 and each compression (zstd and none), ``mcap_logger`` runs as its own process recording the
 topics ``/bench/flood/level_<n>`` to a fresh bag, and ``bench/flood.py pub`` publishes at rising
 rates (a ladder of short levels, one topic each, checked against the recorder's per-topic
-``/diagnostics`` counts) and then holds the highest passing rate for ``--hold`` seconds. The
+``/diagnostics`` counts; from ``--start`` messages/s, ``--level-seconds`` per level, up to
+``--max-rate``) and then holds the highest passing rate for ``--hold`` seconds. The
 figure is the held rate if the bag, read back after the recorder closed it, holds every
 message published during the hold (zero drops); bytes/s is the growth of the bag directory
 during the hold (what reaches the file system); CPU is the recorder's, from /proc.
@@ -19,14 +21,16 @@ recording, held ``--floor-hold`` seconds. Both are bounded by the publisher (one
 process on the same two cores): a figure marked ``publisher-bound`` is a lower bound.
 
 Without ``mcap_logger`` this benchmarks ``resonant_ctrl.bag.writer.BagWriter.write`` directly
-(see ``writer_figures``): messages per second it writes, in-process, with the floor being a
-plain append of the same bytes to a file. That in-process figure is always reported too.
+(see ``writer_figures``): messages per second it writes, in-process (``--writer-messages``
+each), with the floor being a plain append of the same bytes to a file. That in-process figure
+is always reported too.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 import shutil
@@ -54,7 +58,8 @@ def dir_bytes(path: Path) -> int:
 
 
 def run_config(kind: str, recorder: str, compression: str, hold: float, domain_id: int,
-               work: Path, start: float = 4000.0, step: float = 2.0) -> dict[str, Any]:
+               work: Path, start: float = 4000.0, step: float = 2.0,
+               max_rate: float = math.inf) -> dict[str, Any]:
     """Run one ladder against ``recorder`` ('logger' or 'sink'); return the summary."""
     env = benchlib.ros_env(domain_id)
     bag = work / f'{kind}_{compression}'
@@ -87,7 +92,7 @@ def run_config(kind: str, recorder: str, compression: str, hold: float, domain_i
             pub = subprocess.run(
                 [benchlib.PYTHON, str(benchlib.BENCH / 'flood.py'), 'pub', '--type', kind,
                  '--hold', str(hold), '--start', f'{start:.0f}', '--step', str(step),
-                 '--out', str(out)], env=env, stdout=log,
+                 '--max-rate', str(max_rate), '--out', str(out)], env=env, stdout=log,
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, timeout=600)
         finally:
             time.sleep(0.5)
@@ -177,35 +182,44 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--floor-hold', type=float, default=5.0)
     parser.add_argument('--types', default='joint_state,point_stamped')
     parser.add_argument('--compressions', default='zstd,none')
+    parser.add_argument('--start', type=float, default=4000.0,
+                        help='first rate of the ladders [1/s]')
+    parser.add_argument('--level-seconds', type=float, default=2.0,
+                        help='seconds per ladder level')
+    parser.add_argument('--max-rate', type=float, default=math.inf,
+                        help='highest rate a ladder tries [1/s]')
+    parser.add_argument('--writer-messages', type=int, default=200_000,
+                        help='messages per BagWriter.write measurement')
     args = parser.parse_args(argv)
     kinds = [k for k in args.types.split(',') if k]
     compressions = [c for c in args.compressions.split(',') if c]
-    figures, writer = writer_figures()
+    figures, writer = writer_figures(args.writer_messages)
     details: dict[str, Any] = {'writer': writer, 'runs': {}}
     available = benchlib.logger_available()
     if not available:
         print('[logger] mcap_logger is not available: BagWriter.write only', flush=True)
     work = Path(tempfile.mkdtemp(prefix='bench_logger_'))
     # Each ladder starts two steps below the last result of its kind of recorder.
-    seeds = {'sink': 4000.0, 'logger': 4000.0}
+    seeds = {'sink': args.start, 'logger': args.start}
+    ladder = {'step': args.level_seconds, 'max_rate': args.max_rate}
 
     def seeded(recorder: str, summary: dict[str, Any]) -> None:
         rate = (summary.get('held') or {}).get('rate') or summary.get('best_step_rate')
         if rate:
-            seeds[recorder] = max(2000.0, rate / 1.5 ** 2)
+            seeds[recorder] = max(min(2000.0, args.start), rate / 1.5 ** 2)
 
     try:
         for kind in kinds if available else []:
             print(f'[logger] floor: bare receive loop, {LABEL[kind]}', flush=True)
             floor = run_config(kind, 'sink', 'none', args.floor_hold,
-                               benchlib.domain('logger_floor'), work, seeds['sink'])
+                               benchlib.domain('logger_floor'), work, seeds['sink'], **ladder)
             seeded('sink', floor)
             details['runs'][f'floor_{kind}'] = floor
             floor_rate = floor['held']['rate'] if floor.get('held') else None
             for compression in compressions:
                 print(f'[logger] mcap_logger, {LABEL[kind]}, {compression}', flush=True)
                 run = run_config(kind, 'logger', compression, args.hold,
-                                 benchlib.domain('logger'), work, seeds['logger'])
+                                 benchlib.domain('logger'), work, seeds['logger'], **ladder)
                 seeded('logger', run)
                 details['runs'][f'logger_{kind}_{compression}'] = run
                 held = run.get('held')
@@ -221,7 +235,8 @@ def main(argv: list[str] | None = None) -> int:
                     f'mcap_logger max rate, zero drops {args.hold:g} s, {LABEL[kind]}, '
                     f'{compression}', rate, 'msg/s', floor_rate,
                     note=f'{outcome}; ladder reached {run["best_step_rate"] or 0:.0f}/s in '
-                         f'{2:g} s levels; floor: bare receive loop held {args.floor_hold:g} s'
+                         f'{args.level_seconds:g} s levels; floor: bare receive loop held '
+                         f'{args.floor_hold:g} s'
                          + (' (publisher-bound)' if floor.get('publisher_bound') else '')
                          + bound))
                 figures.append(figure(

@@ -17,7 +17,8 @@ does) and records the tick time, the publish time and the time the answer k arri
 on time when its answer arrives before the next tick. ``lockstep``: the ping publishes k + 1 as
 soon as answer k arrives (as ``motor_sim`` in lockstep) and records the wall time of ``count``
 round trips. The pong answers every ping at once with the same stamp. The ping waits until it
-sees the pong before step 0, and writes its records as JSON to ``--out`` when done.
+sees the pong before step 0, and writes its records (:meth:`Ping.records`) as JSON to ``--out``
+when its node is destroyed: ``run_node`` ends the process (``os._exit``) right after that.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 import rclpy.utilities
 from resonant_ctrl.nodes.common import (
     JOINT_NAMES, run_node, set_stamp, stamp_to_ns, STREAM_QOS, stream_qos)
+from resonant_ctrl.scheduling import enter_realtime
 from sensor_msgs.msg import JointState
 
 
@@ -89,9 +91,11 @@ class Ping(Node):
     """Publish states, time the answers (see the module docstring)."""
 
     def __init__(self, mode: str, count: int, period: float,
-                 qos: QoSProfile = STREAM_QOS, timer: str = 'executor') -> None:
-        """Wire the topics and wait for the pong."""
+                 qos: QoSProfile = STREAM_QOS, timer: str = 'executor',
+                 out: str | None = None) -> None:
+        """Wire the topics and wait for the pong; the records go to ``out`` at the end."""
         super().__init__('bench_ping')
+        self.out = out
         self.mode = mode
         self.timer = timer
         self.count = count
@@ -199,6 +203,15 @@ class Ping(Node):
                 'tick_ns': self.tick_ns, 'publish_ns': self.publish_ns,
                 'receive_ns': receive_ns}
 
+    def destroy_node(self) -> None:
+        """Write the records to ``out`` (if given), then destroy the node."""
+        try:
+            if self.out:
+                with open(self.out, 'w') as stream:
+                    json.dump(self.records(), stream)
+        finally:
+            super().destroy_node()
+
 
 EXECUTORS = ('events', 'single')
 
@@ -243,23 +256,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--timer', choices=('executor', 'thread'), default='executor',
                         help='realtime ping: the executor timer as motor_sim (default), or a '
                              'thread sleeping to absolute deadlines (comparison)')
+    parser.add_argument('--rt-priority', type=int, default=0,
+                        help='SCHED_FIFO priority of every thread, memory locked and the '
+                             "garbage collector frozen, as the realtime graph's critical "
+                             'pair (resonant_ctrl.scheduling); 0 = normal scheduling')
     args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     qos = stream_qos(args.mode) if args.qos == 'stream' else QOS[args.qos]
     runner = run_node if args.executor == 'events' else functools.partial(
         run_other, executor=args.executor)
     if args.role in ('pong', 'sink'):
-        return runner(functools.partial(Pong if args.role == 'pong' else Sink, qos), argv)
-    made: list[Ping] = []
+        factory = functools.partial(Pong if args.role == 'pong' else Sink, qos)
+    else:
+        # The ping writes --out from destroy_node: run_node ends the process after that.
+        factory = functools.partial(Ping, args.mode, args.count, args.period, qos, args.timer,
+                                    args.out)
+    return runner(scheduled(factory, args.rt_priority), argv)
 
-    def factory() -> Ping:
-        made.append(Ping(args.mode, args.count, args.period, qos, args.timer))
-        return made[0]
 
-    code = runner(factory, argv)
-    if made and args.out:
-        with open(args.out, 'w') as stream:
-            json.dump(made[0].records(), stream)
-    return code
+def scheduled(factory: Callable[[], Node], priority: int) -> Callable[[], Node]:
+    """Return ``factory`` followed by the realtime graph's scheduling (priority 0: none)."""
+    def make() -> Node:
+        node = factory()
+        if priority:
+            status = enter_realtime(priority)
+            print(f'[{node.get_name()}] scheduling: {status.summary()}'
+                  + ''.join(f'; {r}' for r in status.refused), flush=True)
+        return node
+    return make
 
 
 if __name__ == '__main__':

@@ -7,9 +7,10 @@ Profile every node process of a running graph with py-spy (not part of ``make be
 
 Starts the graph as ``resonant-ctrl run`` does, waits until the simulator has started
 stepping, then samples each node process with ``py-spy record --format raw`` for ``--seconds``
-(all at once). Writes ``bench/results/profiles/<mode>_<node>.txt`` (collapsed stacks) and
-prints, per node, the share of samples inside the top functions (inclusive) and the top leaf
-functions: where each process spends its CPU.
+(all at once). Writes ``bench/results/profiles/<mode>_<node>.txt`` (collapsed stacks; under
+``$BENCH_RESULTS`` if set) and prints, per node, the share of samples inside the top functions
+(inclusive) and the top leaf functions: where each process spends its CPU. Exits with 1 if a
+node has no profile (py-spy failed, e.g. without permission to attach).
 """
 
 from __future__ import annotations
@@ -78,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     supervisor = Supervisor(plan, out=log)
     runner = threading.Thread(target=supervisor.run)
     runner.start()
-    outputs = {}
+    outputs: dict[str, Path] = {}
+    failed: dict[str, str] = {}
     try:
         deadline = time.monotonic() + 60
         marker = 'graph ready' if args.mode == 'lockstep' else 'progress step='
@@ -88,22 +90,29 @@ def main(argv: list[str] | None = None) -> int:
         spies = []
         for name, process in supervisor.processes.items():
             out = PROFILES / f'{args.mode}_{name}.txt'
-            command = [spy, 'record', '--pid', str(process.pid), '--duration',
-                       str(int(args.seconds)), '--rate', str(args.rate), '--format', 'raw',
+            seconds = str(max(1, round(args.seconds)))  # py-spy takes whole seconds
+            command = [spy, 'record', '--pid', str(process.pid), '--duration', seconds,
+                       '--rate', str(args.rate), '--format', 'raw',
                        '--output', str(out), '--nonblocking'] + (['--native'] if args.native
                                                                  else [])
-            spies.append(subprocess.Popen(command, stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.DEVNULL))
+            spies.append((name, subprocess.Popen(command, stdout=subprocess.DEVNULL,
+                                                 stderr=subprocess.PIPE, text=True)))
             outputs[name] = out
-        for spy_process in spies:
-            spy_process.wait()
+        for name, spy_process in spies:
+            _, errors = spy_process.communicate()
+            if spy_process.returncode != 0:
+                failed[name] = f'py-spy exit {spy_process.returncode}: {errors.strip()[-300:]}'
     finally:
         runner.join()
         log.close()
         shutil.rmtree(work, ignore_errors=True)
     for name, out in outputs.items():
         print(f'== {name} ({out})')
-        print(summarise(out) if out.is_file() else '  (no profile)')
+        print(summarise(out) if out.is_file() else f'  (no profile; {failed.get(name, "")})')
+    missing = [name for name, out in outputs.items() if not out.is_file()]
+    if missing or not outputs:
+        print(f'[profile] no profile of {", ".join(missing) or "any node"}', flush=True)
+        return 1
     return 0
 
 

@@ -99,8 +99,35 @@ def bag_timing(bag: Path) -> dict[str, Any]:
     return result
 
 
+def tracking(bag: Path, loops: int) -> dict[str, Any]:
+    """
+    Return the realtime Table 1 of the bag beside the lockstep one of the same configuration.
+
+    The lockstep figures come from the closed-loop simulation of the default configuration,
+    which the lockstep graph equals bit for bit (test_graph.py), computed here in the same run.
+    """
+    from resonant_ctrl.analysis.report import analyze
+    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.sim.closed_loop import simulate_config
+    analysis = analyze(bag)
+    full = [loop for loop in analysis.table.loops if loop.complete]
+    realtime_mm = [loop.max_error_mm for loop in full]
+    result, period = simulate_config(default_config(), loops)
+    lockstep_mm = [e * 1e3 for e in result.max_error_per_loop(period)]
+    base = analysis.timing.time_base
+    return {'realtime_loop_max_mm': realtime_mm, 'lockstep_loop_max_mm': lockstep_mm,
+            'realtime_loop2plus_max_mm': max(realtime_mm[1:]) if len(realtime_mm) > 1 else None,
+            'lockstep_loop2plus_max_mm': max(lockstep_mm[1:len(realtime_mm)])
+            if len(realtime_mm) > 1 else None,
+            'peak_voltage_v': [loop.peak_voltage_max_v for loop in full],
+            'sim_wall_ratio': base.sim_wall_ratio if base is not None else None,
+            'drift_us': base.drift_us if base is not None else None,
+            'end_lag_us': base.end_lag_us if base is not None else None}
+
+
 def run_graph_probed(seconds: float, domain_id: int, record: bool, name: str,
-                     sample: float) -> dict[str, Any]:
+                     sample: float,
+                     overrides: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run the probed realtime graph for the loops covering ``seconds``; return everything."""
     loops = max(1, math.ceil(seconds / trajectory_period()))
     work = Path(tempfile.mkdtemp(prefix=f'bench_{name}_'))
@@ -109,13 +136,14 @@ def run_graph_probed(seconds: float, domain_id: int, record: bool, name: str,
         probe = work / 'probe.npz'
         graph = benchlib.run_graph('realtime', loops, domain_id, bag=bag, probe_out=probe,
                                    log_path=benchlib.LOGS / f'{name}.log',
-                                   sample_interval=sample)
+                                   sample_interval=sample, overrides=overrides)
         if graph['code'] != 0 or not probe.is_file():
             raise RuntimeError(f'the realtime graph failed (code {graph["code"]}); see '
                                f'{benchlib.LOGS / (name + ".log")}')
         graph['loops'] = loops
         graph['records'] = benchlib.load_probe(probe)
         graph['bag'] = bag_timing(bag) if bag is not None and name != 'soak' else {}
+        graph['tracking'] = tracking(bag, loops) if bag is not None and name != 'soak' else {}
         if bag is not None:
             graph['bag_bytes'] = sum(f.stat().st_size for f in bag.iterdir())
     finally:
@@ -173,6 +201,7 @@ def realtime(args: argparse.Namespace) -> int:
     whole = benchlib.realtime_records_stats(graph['records'], 0.0)
     lat, flat = stats['latency_us'], floor_stats['latency_us']
     jit, fjit = stats['jitter_us'], floor_stats['jitter_us']
+    track = graph.get('tracking') or {}
     steady = (f'steady state: {stats["cycles"]} cycles from {args.warmup:g} s after the first '
               'answer')
     figures = [
@@ -195,10 +224,31 @@ def realtime(args: argparse.Namespace) -> int:
         figure('simulator timer jitter p99 (|dt - 1 ms| of ticks)', jit['p99'], 'us',
                fjit['p99'], note=steady + '; floor: the ping timer'),
         figure('simulator timer jitter max', jit['max'], 'us', fjit['max'], note=steady),
-        figure('simulated time / wall time', graph['records']['steps'] * 1e-3
+        figure('simulated time / wall time (probe)', (len(graph['records']['tick_ns']) - 1)
+               * graph['records']['period_ns'] * 1e-9
                / max((graph['records']['tick_ns'][-1] - graph['records']['tick_ns'][0]) * 1e-9,
-                     1e-9), 'x', note='< 1: the 1 kHz timer drops ticks'),
+                     1e-9), 'x', note='grid samples over the span of their ticks (monotonic '
+                                      'clock); < 1: the simulated arm falls behind'),
     ]
+    if track:
+        realtime_mm, lockstep_mm = (track['realtime_loop2plus_max_mm'],
+                                    track['lockstep_loop2plus_max_mm'])
+        figures += [
+            figure('realtime Table 1: loop >= 2 max tip error', realtime_mm, 'mm', lockstep_mm,
+                   target=0.013606, note='max over the full loops from loop 2 (resonant-ctrl '
+                   'analyze of the bag); floor: the lockstep figure of the same loops (the '
+                   'closed-loop simulation, equal to the lockstep graph); target: the paper'),
+            figure('realtime Table 1: loop >= 2 max tip error vs lockstep', realtime_mm, 'mm',
+                   lockstep_mm, target=1.5, target_on='ratio',
+                   note='ratio to the lockstep figure of the same loops'),
+            figure('realtime Table 1: loop 1 max tip error', track['realtime_loop_max_mm'][0],
+                   'mm', track['lockstep_loop_max_mm'][0], note='the start transient'),
+            figure('simulated time / wall time (recording), |ratio - 1|',
+                   abs(track['sim_wall_ratio'] - 1.0), 'x', target=0.001,
+                   note=f'/joint_states stamp span over their log-time span: '
+                        f'{track["sim_wall_ratio"]:.6f}; drift over the run '
+                        f'{track["drift_us"]:.0f} us'),
+        ]
     bag = graph['bag']
     if bag:
         figures += [
@@ -223,7 +273,7 @@ def realtime(args: argparse.Namespace) -> int:
         'seconds': args.seconds, 'loops': graph['loops'], 'recorded': record,
         'floor': {'stats': floor_stats, 'cpu_cores': floor['cpu_cores']},
         'graph': {'stats': stats, 'whole_run': whole, 'cpu_cores': shares, 'rss': rss,
-                  'bag': bag, 'bag_bytes': graph.get('bag_bytes'),
+                  'bag': bag, 'bag_bytes': graph.get('bag_bytes'), 'tracking': track,
                   'probe_counters': {k: graph['records'][k]
                                      for k in ('steps', 'late', 'stale', 'dropped')},
                   'windows_10s': window_stats(graph['records'], 10.0, args.warmup)},

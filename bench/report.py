@@ -1,17 +1,21 @@
 """
 Write the summary table of ``bench/results/*.json`` into ``docs/performance.md``.
 
-    .venv/bin/python bench/report.py
+    .venv/bin/python bench/report.py [--doc FILE]
 
-Only the part between ``<!-- bench:begin -->`` and ``<!-- bench:end -->`` is replaced (the
-file is created with a skeleton if it does not exist): the machine (CPU count and model,
-kernel, Python, rclpy, RMW, load average), when each benchmark ran, and one row per figure
-(value, floor, ratio, target, met).
+The results are read from ``bench/results`` (or ``$BENCH_RESULTS``, see ``benchlib.RESULTS``)
+and the table goes into ``--doc`` (default ``docs/performance.md``). Only the part between
+``<!-- bench:begin -->`` and ``<!-- bench:end -->`` is replaced (the file is created with a
+skeleton if it does not exist): the machine (CPU count and model, kernel, Python, rclpy, RMW,
+load average), when each benchmark ran, and one row per figure (value, floor, ratio, target,
+met).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+from pathlib import Path
 import sys
 from typing import Any
 
@@ -95,15 +99,19 @@ def table() -> str:
     return '\n'.join(lines).rstrip('\n')
 
 
-def main() -> int:
-    """Rewrite the generated part of docs/performance.md."""
-    text = DOC.read_text() if DOC.is_file() else SKELETON
+def main(argv: list[str] | None = None) -> int:
+    """Rewrite the generated part of docs/performance.md (or of ``--doc``)."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--doc', type=Path, default=DOC,
+                        help='the Markdown file to update (created if it does not exist)')
+    doc = parser.parse_args(argv).doc
+    text = doc.read_text() if doc.is_file() else SKELETON
     if BEGIN not in text or END not in text:
         text = text.rstrip('\n') + '\n\n' + BEGIN + '\n' + END + '\n'
     head, rest = text.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
-    DOC.write_text(f'{head}{BEGIN}\n{table()}\n{END}{tail}')
-    print(f'[report] {DOC}')
+    doc.write_text(f'{head}{BEGIN}\n{table()}\n{END}{tail}')
+    print(f'[report] {doc}')
     return 0
 
 

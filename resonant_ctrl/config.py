@@ -417,12 +417,26 @@ def check_run_config(data: dict[str, Any], source: str, mode: str = 'lockstep',
         raise ConfigError(
             f'{source}: controller ts = {ctrl["ts"]!r} differs from motor_sim ts = '
             f'{sim["ts"]!r}: the controllers are designed for the sample time of the motors')
-    if mode == 'lockstep':
-        if abs(traj['rate'] * sim['ts'] - 1.0) > 1e-9:
+    if abs(traj['rate'] * sim['ts'] - 1.0) > 1e-9:
+        raise ConfigError(
+            f'{source}: trajectory rate = {traj["rate"]!r} Hz must be 1 / motor_sim ts = '
+            f'{1.0 / sim["ts"]:g} Hz: the reference stamps must be the simulation steps '
+            '(lockstep) or the sample grid of the wall clock (realtime)')
+    if mode == 'realtime':
+        ahead = traj['lookahead_steps'] / traj['rate']
+        if traj['publish_period'] >= ahead:
             raise ConfigError(
-                f'{source}: trajectory rate = {traj["rate"]!r} Hz must be 1 / motor_sim ts = '
-                f'{1.0 / sim["ts"]:g} Hz in lockstep: the reference stamps must be the '
-                'simulation steps')
+                f'{source}: trajectory publish_period = {traj["publish_period"]:g} s must be '
+                f'shorter than lookahead_steps / rate = {ahead:g} s: references would arrive '
+                'after their instant')
+        from resonant_ctrl.scheduling import parse_cpus
+        for node, values in (('trajectory', traj), ('ik', ik), ('controller', ctrl),
+                             ('motor_sim', sim)):
+            try:
+                parse_cpus(values['cpus'])
+            except ValueError as error:
+                raise ConfigError(f'{source}: {node}: {error}') from None
+    if mode == 'lockstep':
         if traj['lookahead_steps'] < sim['clock_every']:
             raise ConfigError(
                 f'{source}: trajectory lookahead_steps = {traj["lookahead_steps"]} must be >= '

@@ -149,7 +149,8 @@ def _joint_plant_specs() -> list[ParamSpec]:
 
 MODE = ParamSpec('mode', 'lockstep',
                  'lockstep: the simulator owns time and waits for each command; realtime: '
-                 'wall-clock 1 kHz, latest command held', choices=MODES, read_only=True)
+                 'the simulated arm lives on the wall clock, commands applied when they arrive',
+                 choices=MODES, read_only=True)
 FRAME = ParamSpec('frame_id', 'base_link', 'frame of the tip points', read_only=True)
 
 
@@ -194,18 +195,57 @@ ARM = [
     ParamSpec('arm.elbow', 'up', 'IK branch', choices=('up', 'down')),
 ]
 
+
+#: SCHED_FIFO priorities: the critical pair (controller, motor_sim) as ros2_control's
+#: controller_manager; the reference chain (trajectory, ik) below it, above normal load.
+CRITICAL_PRIORITY = 50
+REFERENCE_PRIORITY = 20
+
+
+def _realtime_scheduling(node: str, priority: int) -> list[ParamSpec]:
+    return [
+        ParamSpec('rt_priority', priority, f'realtime: SCHED_FIFO priority of every thread of '
+                  f'the {node} process (controller and motor_sim {CRITICAL_PRIORITY}, as '
+                  "ros2_control's controller_manager; trajectory and ik "
+                  f'{REFERENCE_PRIORITY}, below them); 0 = normal scheduling. Without '
+                  'CAP_SYS_NICE or an rtprio limit the OS refuses: one warning, normal '
+                  'scheduling (docs/performance.md)', low=0, high=99, read_only=True),
+        ParamSpec('lock_memory', True, 'realtime: lock the process memory (mlockall): no page '
+                  'faults in the loop', read_only=True),
+        ParamSpec('freeze_gc', True, "realtime: freeze Python's garbage collector after "
+                  'start-up and collect the young generations in the 1 Hz diagnostics timer '
+                  'instead of inside the loop', read_only=True),
+        ParamSpec('cpus', '', 'realtime: CPUs to pin the process to, comma-separated (e.g. '
+                  '"1"); \'\' = any', read_only=True),
+    ]
+
+
 TRAJECTORY = [MODE, FRAME] + ELLIPSE + [
-    ParamSpec('rate', 1000.0, 'publishing rate (lockstep: the step of the reference stamps, '
-              "which must match the simulator's ts)", 'Hz', low=1.0, high=10000.0,
-              read_only=True),
+    ParamSpec('rate', 1000.0, 'the step of the reference stamps (the sample grid, which must '
+              "match the simulator's ts)", 'Hz', low=1.0, high=10000.0, read_only=True),
     ParamSpec('duration', 0.0, 'publish no reference stamped at or after this time; 0 = '
               "no end (resonant-ctrl run sets it with the simulator's)", 's', low=0.0,
               high=1e6),
-    ParamSpec('lookahead_steps', 50, 'lockstep: publish the reference this many steps ahead '
-              'of /clock, so that the controller never waits for it (the data are the same)',
-              low=0, high=10000, read_only=True),
+    ParamSpec('lookahead_steps', 50, 'publish each reference this many steps ahead of its '
+              'instant (lockstep: of /clock; realtime: of the wall clock), so that the '
+              'controller finds the setpoint of each state already there', low=0, high=10000,
+              read_only=True),
+    ParamSpec('publish_period', 0.01, 'realtime: wake up this often and publish every '
+              'reference due by then (one message per reference, fewer wake-ups); must be '
+              'shorter than the lookahead', 's', low=0.0, high=1.0, exclusive_low=True,
+              read_only=True),
+    ParamSpec('start', 'graph', 'realtime: when the path starts: graph = once the loop is '
+              'there (wait_for_subscribers subscribers of /tip/reference, a publisher of '
+              '/motor_commands and the first /joint_states message), then start_delay later; '
+              'now = at once', choices=('graph', 'now'), read_only=True),
+    ParamSpec('wait_for_subscribers', 1, 'realtime: number of /tip/reference subscribers the '
+              'path waits for (ik; resonant-ctrl run adds the logger)', low=0, high=100,
+              read_only=True),
+    ParamSpec('start_delay', 0.5, 'realtime: wait this long after the graph is there before '
+              'the path starts (the controller designs meanwhile)', 's', low=0.0, high=60.0,
+              read_only=True),
     _diagnostics_period('counts (references published, /clock restarts and jumps)'),
-]
+] + _realtime_scheduling('trajectory', REFERENCE_PRIORITY)
 
 IK = [MODE, FRAME] + ARM + [
     ParamSpec('tip_actual_rate', 100.0, 'rate of /tip/actual (forward kinematics of the latest '
@@ -214,7 +254,7 @@ IK = [MODE, FRAME] + ARM + [
               low=0.0, high=1000.0, read_only=True),
     _future_tolerance('reference or joint state'),
     _diagnostics_period('counts (messages in and out, dropped by reason)'),
-]
+] + _realtime_scheduling('ik', REFERENCE_PRIORITY)
 
 CONTROLLER = [MODE] + _joint_plant_specs() + [
     ParamSpec(f'{joint}.lambda', 10.0 * PAPER_T, f'{joint} tuning time constant λ '
@@ -245,7 +285,7 @@ CONTROLLER = [MODE] + _joint_plant_specs() + [
               'regulating to the last good setpoint; stale joint states always give zero '
               'voltage', choices=('zero', 'hold'), read_only=True),
     _future_tolerance('setpoint or joint state'),
-]
+] + _realtime_scheduling('controller', CRITICAL_PRIORITY)
 
 MOTOR_SIM = [MODE] + _joint_plant_specs() + ELLIPSE + ARM + [
     ParamSpec('ts', 1e-3, 'simulation step', 's', low=1e-5, high=0.1, read_only=True),
@@ -271,8 +311,8 @@ MOTOR_SIM = [MODE] + _joint_plant_specs() + ELLIPSE + ARM + [
               'on sim time then see it advance in these increments; the trajectory looks far '
               'enough ahead). 1 = every step, at a cost of one callback per node per step',
               low=1, high=1000, read_only=True),
-    ParamSpec('wait_for_subscribers', 2, 'lockstep: number of /joint_states subscribers to '
-              'wait for before step 0', low=0, high=100),
+    ParamSpec('wait_for_subscribers', 2, 'number of /joint_states subscribers to wait for '
+              'before step 0 (lockstep) or the first sample (realtime)', low=0, high=100),
     ParamSpec('progress_period', 1.0, 'print a progress line every this much wall time; 0 = '
               'never', 's', low=0.0, high=3600.0),
     ParamSpec('command_timeout', 0.2, 'realtime: apply zero voltage when no valid command has '
@@ -281,7 +321,7 @@ MOTOR_SIM = [MODE] + _joint_plant_specs() + ELLIPSE + ARM + [
               high=3600.0, read_only=True),
     _future_tolerance('command'),
     _diagnostics_period('counts (steps, late, stale and dropped commands)'),
-]
+] + _realtime_scheduling('motor_sim', CRITICAL_PRIORITY)
 
 
 @dataclass(frozen=True)

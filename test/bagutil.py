@@ -140,6 +140,7 @@ class Synthetic:
 
 def write_synthetic_run(path: Path, loops: float = 3.3, dt_s: float = 1e-3,
                         close: bool = True, keep_order: bool = False,
+                        wall_stamps: bool = False, sim_per_wall: float = 1.0,
                         **writer_options) -> Synthetic:
     """
     Write the synthetic run as a bag; return what was written.
@@ -156,6 +157,12 @@ def write_synthetic_run(path: Path, loops: float = 3.3, dt_s: float = 1e-3,
         Close the bag at the end (a crash test leaves it open).
     keep_order
         Keep ``(topic, bytes)`` of every message in write order in ``Synthetic.order``.
+    wall_stamps
+        Stamp on the wall clock (``WALL0_NS`` + the time), as a realtime run does; otherwise
+        the stamps are simulated time from 0, as in lockstep.
+    sim_per_wall
+        Simulated time per wall time: the log times run ``1 / sim_per_wall`` times as fast
+        as the stamps (an arm that falls behind the wall clock for a value below 1).
     **writer_options
         Passed to :class:`BagWriter`.
 
@@ -197,9 +204,10 @@ def write_synthetic_run(path: Path, loops: float = 3.3, dt_s: float = 1e-3,
     point.header.frame_id = 'base_link'
     joints = JointState()
     joints.name = list(JOINTS)
+    stamp_base = WALL0_NS if wall_stamps else 0
     for i in range(n):
-        st = stamp(stamps[i])
-        wall = WALL0_NS + int(stamps[i])
+        st = stamp(stamp_base + int(stamps[i]))
+        wall = WALL0_NS + int(round(stamps[i] / sim_per_wall))
         add('/clock', wall, cdr(Clock(clock=st), ('clock',)))
         point.header.stamp = st
         point.point.x, point.point.y, point.point.z = (float(v) for v in reference[i])

@@ -141,13 +141,21 @@ def wait_for_line(process, needle, timeout=30.0):
 
 
 def stop(process, sig=signal.SIGINT, timeout=20.0):
-    """Send ``sig`` and return the exit code (kill after ``timeout``)."""
+    """Send ``sig`` and return the exit code (kill after ``timeout``, saying what still ran)."""
     if process.poll() is None:
         process.send_signal(sig)
         try:
             process.wait(timeout)
         except subprocess.TimeoutExpired:
+            children = subprocess.run(['ps', '-o', 'pid,stat,etime,pcpu,args', '--ppid',
+                                       str(process.pid)], capture_output=True, text=True).stdout
             process.kill()
             process.wait()
-            raise AssertionError(f'process did not exit within {timeout} s of {sig.name}')
+            output = ''
+            if process.stdout is not None:
+                os.set_blocking(process.stdout.fileno(), False)
+                output = process.stdout.read() or ''
+            raise AssertionError(f'process did not exit within {timeout} s of {sig.name}; its '
+                                 f'children then:\n{children}its last output:\n'
+                                 f'{output[-4000:]}')
     return process.returncode

@@ -202,15 +202,12 @@ def test_cli_error_cases(tmp_path, capsys):
     assert result.returncode == 2 and 'the period must be > 0 s' in result.stderr
 
 
-def test_analysis_is_fast_enough(synthetic):
-    import time
-    start = time.perf_counter()
-    result = analyze(synthetic.path)
-    elapsed = time.perf_counter() - start
-    messages = sum(t.count for t in result.run.topics.values())
-    assert messages > 90_000
-    assert elapsed < 5.0, f'{messages} messages took {elapsed:.2f} s'
-    assert math.isfinite(result.table.loops[0].rms_error_mm)
+def test_analysis_reads_every_message_of_a_long_run(synthetic, analysis):
+    # How fast is a benchmark figure (bench/analysis.py: resonant-ctrl analyze on a 5-loop
+    # bag), not a test.
+    counts = {name: topic.count for name, topic in analysis.run.topics.items()}
+    assert counts == synthetic.counts and sum(counts.values()) > 90_000
+    assert math.isfinite(analysis.table.loops[0].rms_error_mm)
 
 
 def _joint_bag(path, arm, params_yaml: str | None):

@@ -9,7 +9,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 import warnings
 
 from builtin_interfaces.msg import Time
@@ -456,24 +455,5 @@ def test_flush_interval_bounds_what_a_crash_loses(tmp_path):
         assert BagReader(bag).message_count == 350
 
 
-def test_write_speed(tmp_path, capsys):
-    """Measure the hot path: µs per write of a 132-byte JointState, 5 topics, zstd chunks."""
-    data = cdr(sample_messages(2)[1][1])
-    writer = BagWriter(tmp_path / 'speed')
-    topics = [f'/t{i}' for i in range(5)]
-    for topic in topics:
-        writer.add_topic(topic, 'sensor_msgs/msg/JointState')
-    n = 20_000
-    write = writer.write
-    start = time.perf_counter()
-    for i in range(n):
-        log = WALL + i * 1_000_000
-        for topic in topics:
-            write(topic, data, log, log - 1000)
-    writer.close()
-    per_message_us = (time.perf_counter() - start) / (5 * n) * 1e6
-    with capsys.disabled():
-        print(f'\nBagWriter.write: {per_message_us:.2f} µs/message ({len(data)} B, zstd, '
-              'including chunk compression and close)')
-    assert BagReader(tmp_path / 'speed').message_count == 5 * n
-    assert per_message_us < 25
+# The speed of BagWriter.write (µs per message, zstd and none, both message sizes) is a
+# benchmark figure, not a test: bench/logger_throughput.py ("BagWriter.write in-process").

@@ -107,22 +107,40 @@ def test_run_prints_progress_and_table(tmp_path):
     assert Path(str(bag) + '_report', 'report.md').is_file()
 
 
-def test_realtime_mode_runs_and_reports_statistics(tmp_path):
+REALTIME_BOUND_MM = 0.05  # 7x the lockstep figure: a correctness bound for a loaded machine
+
+
+def test_realtime_tracks_on_the_wall_clock(tmp_path):
+    """Three realtime loops: the paper's accuracy order, on one time base, nothing stale."""
     bag = tmp_path / 'realtime'
-    result = resonant_ctrl('run', '--mode', 'realtime', '--loops', 2, '--bag', bag,
-                           '--no-analysis', timeout=120)
+    result = resonant_ctrl('run', '--mode', 'realtime', '--loops', 3, '--bag', bag,
+                           '--no-analysis', timeout=180)
     assert 'finished:' in result.stdout
     # The controller is stopped before its watchdog finds the simulator gone.
     assert 'joint states stale' not in result.stdout
+    assert '[run] scheduling: ' in result.stdout
+    analysis = analyze(bag)
+    errors = [loop.max_error_mm for loop in analysis.table.loops]
+    assert len(errors) == 3, result.stdout
+    assert max(errors[1:]) <= REALTIME_BOUND_MM, (errors, result.stdout[-3000:])
+    base = analysis.timing.time_base
+    assert base.wall_clock and base.problem() == '', base
+    # The last state was stamped with the instant it describes: the recorder, on the wall
+    # clock, got it within 20 ms of that instant.
+    assert 0 <= base.end_lag_us <= 20_000, base
+    assert abs(base.sim_wall_ratio - 1.0) <= 1e-3
     reader = BagReader(bag)
-    assert reader.topics['/joint_states'].count > 5000
-    # How many cycles are answered in time is a benchmark figure (bench/), not a test.
-    assert reader.topics['/motor_commands'].count > 1000
+    states, commands = reader.series(['/joint_states', '/motor_commands']).values()
+    assert np.all(states.stamp_ns % 1_000_000 == 0)  # the sample grid of the wall clock
     statuses = [message for _, message in reader.decoded(['/diagnostics'])]
     controller = [s for array in statuses for s in array.status if 'control loop' in s.name]
     assert controller, 'the controller publishes its statistics on /diagnostics'
     keys = {kv.key for kv in controller[-1].values}
-    assert {'cycles', 'compute_mean_us', 'period_max_us', 'late', 'missed'} <= keys
+    assert {'cycles', 'compute_mean_us', 'period_max_us', 'late', 'missed', 'scheduling',
+            'setpoints_exact', 'setpoints_extrapolated'} <= keys
+    simulator = [s for array in statuses for s in array.status if 'simulation' in s.name]
+    values = {kv.key: kv.value for kv in simulator[-1].values}
+    assert {'late_commands', 'held_periods', 'skipped_samples', 'sim_wall_ratio'} <= set(values)
 
 
 def test_analyze_gives_the_table_of_the_live_loop(five_loops):
@@ -160,6 +178,18 @@ def test_bag_reads_back_with_rosbags_and_mcap_ros2(five_loops):
     assert first['/trajectory/omega0'].data == pytest.approx(1.297046785, rel=1e-9)
 
 
+def flushed_states(bag):
+    """Return the /joint_states in the closed chunks of a bag being recorded (0 before any)."""
+    import warnings
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            topic = BagReader(bag).topics.get('/joint_states')
+    except Exception:  # noqa: B902 - not created yet, or no complete chunk yet
+        return 0
+    return topic.count if topic is not None else 0
+
+
 def test_sigkill_of_the_logger_leaves_a_readable_bag(tmp_path):
     import os
     import signal
@@ -175,7 +205,12 @@ def test_sigkill_of_the_logger_leaves_a_readable_bag(tmp_path):
         text=True, cwd=ROOT, env=ros_env(domain), start_new_session=True)
     try:
         wait_for_line(run, 'graph ready', timeout=60)
-        time.sleep(6.0)
+        # Until closed chunks hold more than 1000 states (an event, not a time: how fast the
+        # graph runs is the machine's load).
+        deadline = time.monotonic() + 120
+        while flushed_states(bag) <= 1000:
+            assert time.monotonic() < deadline and run.poll() is None, run.poll()
+            time.sleep(0.1)
         children = subprocess.run(['pgrep', '-P', str(run.pid)], capture_output=True,
                                   text=True).stdout.split()
         loggers = [pid for pid in children

@@ -126,16 +126,14 @@ def test_round_trip_counts_contents_qos_metadata(tmp_path, stop_signal):
     # mcap_ros2: the same, with publish time = the publisher's source timestamp.
     mcap_files = sorted(bag.glob('*.mcap'))
     seen = dict.fromkeys(STREAM_TOPICS, 0)
-    delays = []
     for path in mcap_files:
         for item in read_ros2_messages(str(path), topics=list(STREAM_TOPICS)):
             topic = item.channel.topic
             assert fields(topic, item.ros_msg) == expected_fields(topic, seen[topic])
             seen[topic] += 1
+            # Sent, then received (how long in between is a benchmark figure: bench/).
             assert 0 < item.publish_time_ns <= item.log_time_ns
-            delays.append(item.log_time_ns - item.publish_time_ns)
     assert seen == {t: COUNT for t in STREAM_TOPICS}
-    assert 0 < sorted(delays)[len(delays) // 2] < 50_000_000  # a real transport delay
 
     # The run configuration: package version, params file, design figures per joint.
     records = BagReader(bag).metadata_records()
@@ -172,6 +170,16 @@ def test_refuses_to_start_without_bag_path(tmp_path):
     assert not (tmp_path / 'x').exists()
 
 
+def flushed_counts(bag: Path) -> dict[str, int]:
+    """Return the messages per topic in the closed chunks of a bag being written (or {})."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            return {topic: info.count for topic, info in BagReader(bag).topics.items()}
+    except Exception:  # noqa: B902 - not created yet, or its first chunk not complete yet
+        return {}
+
+
 def test_sigkill_leaves_bag_readable_up_to_last_flushed_chunk(tmp_path):
     bag = tmp_path / 'killed'
     with ros_domain() as domain, processes() as procs:
@@ -181,10 +189,15 @@ def test_sigkill_leaves_bag_readable_up_to_last_flushed_chunk(tmp_path):
         publisher = Process(publisher_command('--count', '3000'), domain, tmp_path,
                             'publisher')
         procs.append(publisher)
-        assert publisher.wait_for('PUBLISHED 1500', 40), publisher.output() + logger.output()
-        time.sleep(0.3)
-        sent = max(int(line.split()[1]) for line in publisher.output().splitlines()
-                   if line.startswith('PUBLISHED'))
+        # Kill the logger once closed chunks hold 1000 messages of each stream (an event,
+        # not a time: how far the logger lags behind the publisher is the machine's load).
+        deadline = time.monotonic() + 60
+        flushed = {}
+        while min(flushed.get(t, 0) for t in STREAM_TOPICS) < 1000:
+            assert time.monotonic() < deadline, (flushed, logger.output())
+            assert logger.popen.poll() is None, logger.output()
+            time.sleep(0.05)
+            flushed = flushed_counts(bag)
         logger.popen.send_signal(signal.SIGKILL)
         assert logger.wait(10) == -signal.SIGKILL
         # Its reliable writers would now wait for the dead reader's acknowledgements.
@@ -196,8 +209,8 @@ def test_sigkill_leaves_bag_readable_up_to_last_flushed_chunk(tmp_path):
     assert reader.truncated
     counts = {topic: info.count for topic, info in reader.topics.items()}
     for topic in STREAM_TOPICS:
-        # Everything up to the last closed chunk, in order; at most ~0.2 s + a chunk lost.
-        assert sent - 600 <= counts[topic] <= 3000, (counts, sent)
+        # Every closed chunk stays readable (the open one is lost), in order.
+        assert flushed[topic] <= counts[topic] <= 3000, (counts, flushed)
         stamps = [obj.header.stamp.nanosec // 1_000_000 + obj.header.stamp.sec * 1000
                   for _, obj in reader.decoded([topic])]
         assert stamps == list(range(counts[topic]))
@@ -211,6 +224,50 @@ def test_sigkill_leaves_bag_readable_up_to_last_flushed_chunk(tmp_path):
     assert result.returncode == 0, result.stderr
     assert 'warning' in result.stderr and 'not closed' in result.stderr
     assert (out / 'report.json').is_file()
+
+
+def test_everything_queued_when_it_stops_is_recorded(tmp_path):
+    """A recorder more than a batch (1000 messages a topic) behind loses nothing at its stop."""
+    import rclpy
+    from rclpy.duration import Duration
+    from resonant_ctrl.nodes.common import STREAM_QOS
+    from resonant_ctrl.nodes.mcap_logger import _BATCH_LIMIT, McapLoggerNode
+    from sensor_msgs.msg import JointState
+    bag = tmp_path / 'lagging'
+    count = 3 * _BATCH_LIMIT + 7
+    with ros_domain() as domain:
+        rclpy.init(args=['--ros-args', '-p', f'bag_path:={bag}', '-p',
+                         'topics:=[/joint_states]'], domain_id=domain)
+        node = publisher_node = None
+        try:
+            node = McapLoggerNode()
+            # Its recording thread stops, as if it had fallen behind: what arrives stays queued.
+            node._stop = True
+            node._thread.join(10)
+            assert not node._thread.is_alive()
+            publisher_node = rclpy.create_node('lagging_publisher')
+            publisher = publisher_node.create_publisher(JointState, '/joint_states', STREAM_QOS)
+            deadline = time.monotonic() + 30
+            while '/joint_states' not in node.recorded or not publisher.get_subscription_count():
+                assert time.monotonic() < deadline, 'the recorder did not subscribe'
+                node._discover()  # its discovery timer: nothing spins this node here
+                time.sleep(0.05)
+            for k in range(count):
+                publisher.publish(joint_state(k))
+            # Acknowledged: every message is in the recorder's subscription queue.
+            assert publisher.wait_for_all_acked(Duration(seconds=30))
+            node._record()  # the loop is over: the shutdown's take of what is queued
+        finally:
+            if publisher_node is not None:
+                publisher_node.destroy_node()
+            if node is not None:
+                node.destroy_node()  # closes the bag
+            rclpy.try_shutdown()
+    reader = BagReader(bag)
+    assert not reader.truncated and reader.topics['/joint_states'].count == count
+    stamps = [obj.header.stamp.sec * 1000 + obj.header.stamp.nanosec // 1_000_000
+              for _, obj in reader.decoded(['/joint_states'])]
+    assert stamps == list(range(count))
 
 
 #: Six 1 kHz topics, as in the tracking graph (JointState and PointStamped).

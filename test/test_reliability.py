@@ -485,14 +485,16 @@ def test_ik_drops_bad_references_and_states():
                 published.append(now[0])
                 offer(joint_state(now[0], good_state),
                       lambda: len(probe.received['/tip/actual']) > k, f'tip {k}')
-            probe.until(lambda: 'dropped_references_unreachable' in values_of(
-                probe.status('ik: kinematics')), 'the ik diagnostics')
-            probe.spin(0.3)
+            # Until its diagnostics count every reference sent (the good ones and the six bad):
+            # then whatever setpoint ik published has been counted there, and received here.
+            probe.until(lambda: values_of(probe.status('ik: kinematics')).get(
+                'references_in') == str(len(good) + 6), 'the ik diagnostics')
             setpoints = list(probe.received['/joint_setpoints'])
             tips = list(probe.received['/tip/actual'])
             counts = values_of(probe.status('ik: kinematics'))
     finally:
         kill_all(ik)
+    assert counts['setpoints_out'] == str(len(good)), counts
     assert [stamp_ns(s) for s in setpoints] == [k * MS for k in range(len(good))]
     q = None
     for setpoint, point in zip(setpoints, good):
@@ -1008,6 +1010,71 @@ def test_run_stops_the_controller_when_the_simulator_says_finished(tmp_path):
     assert 'did not' not in out.getvalue() and 'FAILED' not in out.getvalue()
 
 
+#: A node of a fake graph: writes the time it got SIGINT to argv[1], prints ``LINES`` lines
+#: (its last output), exits 0.
+FAKE_NODE = ('import os, signal, sys, time\n'
+             'def done(*_):\n'
+             '    open(sys.argv[1], "w").write(repr(time.time()))\n'
+             '    for k in range(int(os.environ.get("LINES", "0"))):\n'
+             '        print(f"[INFO] last words {k}")\n'
+             '    sys.stdout.flush()\n'
+             '    os._exit(0)\n'
+             'signal.signal(signal.SIGINT, done)\n'
+             'print("up", flush=True)\n'
+             'if os.environ.get("RECORDED_AFTER"):\n'
+             '    time.sleep(float(os.environ["RECORDED_AFTER"]))\n'
+             '    open(sys.argv[1] + ".recorded", "w").write(repr(time.time()))\n'
+             '    print("[INFO] recorded every step: 1000 on /joint_states", flush=True)\n'
+             'time.sleep(60)\n')
+FAKE_SIM = ('import time\n'
+            'time.sleep(0.5)\n'
+            'print("[INFO] finished: 1000 steps, sim_time=1.000 s, wall=0.5 s", flush=True)\n')
+
+
+def fake_lockstep_graph(tmp_path, logger_env):
+    """Return the plan of a fake lockstep graph with a recorder (``logger_env``: its env)."""
+    from resonant_ctrl.graph.plan import GraphPlan, NodeLaunch
+    names = ('mcap_logger', 'trajectory', 'ik', 'controller', 'motor_sim')
+    nodes = [NodeLaunch(name, [sys.executable, '-c', FAKE_SIM if name == 'motor_sim' else
+                               FAKE_NODE, str(tmp_path / name)],
+                        dict(os.environ, **(logger_env if name == 'mcap_logger' else {})))
+             for name in names]
+    return GraphPlan(nodes=nodes, params_file=tmp_path / 'params.yaml', parameters={},
+                     period=1.0, loops=1, duration=1.0, mode='lockstep', bag=tmp_path / 'bag')
+
+
+def test_lockstep_run_stops_the_publishers_once_the_recorder_has_every_step(tmp_path):
+    # A reliable publisher that goes takes what the recorder has not acknowledged with it:
+    # the graph runs on until the recorder says it has every step (here 2 s after the end),
+    # and every line the recorder prints as it stops is in the output.
+    import io
+    from resonant_ctrl.graph.supervisor import Supervisor
+    plan = fake_lockstep_graph(tmp_path, {'RECORDED_AFTER': '2.0', 'LINES': '300'})
+    out = io.StringIO()
+    assert Supervisor(plan, out).run() == 0, out.getvalue()
+    recorded = float((tmp_path / 'mcap_logger.recorded').read_text())
+    stopped = {name: float((tmp_path / name).read_text())
+               for name in ('trajectory', 'ik', 'controller', 'mcap_logger')}
+    assert min(stopped.values()) > recorded, out.getvalue()
+    assert stopped['mcap_logger'] == max(stopped.values()), 'the recorder stops last'
+    output = out.getvalue()
+    assert all(f'last words {k}\n' in output for k in range(300)), output[-2000:]
+    assert 'FAILED' not in output and 'has not received' not in output
+
+
+def test_lockstep_run_stops_the_graph_when_the_recorder_never_has_every_step(
+        tmp_path, monkeypatch):
+    import io
+    from resonant_ctrl.graph import supervisor
+    monkeypatch.setattr(supervisor, 'RECORDING_TIMEOUT', 1.0)
+    out = io.StringIO()
+    # The supervisor itself exits 0: resonant-ctrl run then finds the missing steps in the bag.
+    assert supervisor.Supervisor(fake_lockstep_graph(tmp_path, {}), out).run() == 0
+    assert ('[run] the recorder has not received every step 1 s after the simulator '
+            'finished: stopping the graph') in out.getvalue()
+    assert all((tmp_path / name).is_file() for name in ('controller', 'mcap_logger'))
+
+
 def test_node_environment_keeps_discovery_on_this_host_by_default(monkeypatch):
     from resonant_ctrl.graph.plan import node_environment
     monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
@@ -1115,6 +1182,39 @@ def test_full_disk_is_reported_and_the_bag_so_far_stays_readable(tmp_path):
         reader = BagReader(bag)
         assert reader.truncated and reader.topics['/joint_states'].count > 1000
         assert f'the bag {bag} was not closed cleanly' in output
+
+
+def test_a_full_disk_at_an_idle_flush_is_reported_as_a_failed_recording(tmp_path):
+    # The disk fills up on whichever write closes the chunk that does not fit. Here a burst of
+    # messages ends well before a chunk closes by size or by log time (flush_interval 3 s),
+    # so the recorder's idle flush (wall time) writes it, and must report it as the supervisor
+    # recognises a failed recording; so must the close that follows.
+    from resonant_ctrl.graph.supervisor import _RECORDING_FAILED
+    from rosutil import Process, processes, python, ros_domain
+    with tmpfs(tmp_path / 'small', 'size=64k') as folder:
+        bag = folder / 'bag'
+        with ros_domain() as domain, processes() as procs:
+            logger = Process(python('-m', 'resonant_ctrl.nodes.mcap_logger', '--ros-args',
+                                    '-p', f'bag_path:={bag}', '-p', 'discovery_period:=0.1',
+                                    '-p', 'compression:=none', '-p', 'flush_interval:=3.0',
+                                    '-p', 'chunk_size:=100000000'),
+                             domain, tmp_path, 'logger')
+            procs.append(logger)
+            publisher = Process(python(str(ROOT / 'test' / 'rosutil.py'), 'publish',
+                                       '--count', '2000', '--rate', '100000'),
+                                domain, tmp_path, 'publisher')
+            procs.append(publisher)
+            assert publisher.wait(60) == 0, publisher.output() + logger.output()
+            assert logger.wait_for('recording failed: cannot write', 60), logger.output()
+            code = logger.stop(signal.SIGINT)
+        output = logger.output()
+    assert code == 1, output
+    failures = [_RECORDING_FAILED.search(line).group(1) for line in output.splitlines()
+                if _RECORDING_FAILED.search(line)]
+    assert len(failures) == 2, output
+    assert failures[0].startswith(f'cannot write {bag}/bag_0.mcap: No space left on device')
+    assert failures[1].startswith(f'cannot close {bag}: bag {bag} is incomplete: cannot write')
+    assert 'flush failed' not in output
 
 
 def test_bag_writer_reports_an_unwritable_path():

@@ -100,14 +100,12 @@ def test_replay_same_messages_same_order_timing_qos_clock(tmp_path):
     by_send = sorted(messages, key=lambda m: m['source_ns'])
     assert [(m['topic'], m['data']) for m in by_send] == [(t, d.hex()) for t, d in expected]
 
-    # Recorded timing at --rate 2: the 1 s recording replays in about 0.5 s.
+    # Recorded timing at --rate 2: the 1 s recording replays in 0.5 s, no message before its
+    # instant (how late on a busy machine is a benchmark figure, not a test; 50 ms for the
+    # first message's own delay). That the rate is applied, the /clock count shows below.
     stream = [m['source_ns'] for m in by_send if m['topic'] != LATCHED_TOPIC]
     span = (stream[-1] - stream[0]) * 1e-9
-    assert 0.45 < span < 0.8, span
-    actual = [m['source_ns'] for m in by_send if m['topic'] == '/tip/actual']
-    steps = sorted(b - a for a, b in zip(actual, actual[1:]))
-    step = steps[len(steps) // 2] * 1e-9  # the recording's 2 ms step, at rate 2
-    assert 0.0007 < step < 0.0015, step
+    assert span > 0.45, span
 
     # The latched topic is published transient local, the streams volatile (as recorded).
     assert durability[LATCHED_TOPIC] == [1]
@@ -118,7 +116,11 @@ def test_replay_same_messages_same_order_timing_qos_clock(tmp_path):
     for m in clocks:
         msg = deserialize_message(bytes.fromhex(m['data']), Clock)
         times.append(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
-    assert len(times) >= 10
+    # The first and the last, and one each 20 ms of wall time in between: at rate 2, 40 ms of
+    # the recording per clock at least (late ones are skipped, never sent in a burst), so at
+    # most 2 + 1.005 s / 40 ms of them; rate 1 would give twice as many.
+    recording_s = ((PER_TOPIC - 1) * STEP_NS + 30_000 + 5_000_000) * 1e-9
+    assert 3 <= len(times) <= 2 + int(recording_s / rate / 0.02), times
     assert times == sorted(times)
     assert times[0] >= WALL - 5_000_000
     assert times[-1] == WALL + (PER_TOPIC - 1) * STEP_NS + 30_000

@@ -204,7 +204,7 @@ def control_lines(timing: TimingReport) -> list[str]:
     c = timing.control
     if c is None:
         return ['control loop: no stamped /joint_states and /motor_commands']
-    return [
+    lines = [
         f'control period (stamps): {_num(c.period_us, ".1f")} µs; states {c.states}, '
         f'commands {c.commands}, answered {c.answered}',
         f'state → command latency p50/p99/max: {_stats(c.latency_us)} µs',
@@ -212,6 +212,14 @@ def control_lines(timing: TimingReport) -> list[str]:
         f'{c.missed}; gaps in /joint_states: {c.gaps} ({c.gap_cycles} cycles); '
         f'commands without a state: {c.unmatched_commands}',
     ]
+    base = timing.time_base
+    if base is not None and base.wall_clock:
+        lines.append(
+            f'time base (/joint_states stamp vs recorder clock): sim/wall '
+            f'{base.sim_wall_ratio:.6f}, state age at the recorder p50/p99/max '
+            f'{_stats(base.lag_us)} µs, last {base.end_lag_us:.0f} µs, drift over the run '
+            f'{base.drift_us:.0f} µs')
+    return lines
 
 
 def format_summary(analysis: Analysis) -> str:

@@ -112,7 +112,8 @@ class ControlTiming:
     late
         Answered states whose latency exceeds the threshold.
     missed
-        States without a command, up to the last command's stamp (the recording may end
+        States without a command, from the first command's stamp (a realtime controller does
+        not answer the states before the path starts) to the last one's (the recording may end
         between a state and its answer).
     gaps
         ``/joint_states`` stamp intervals above 1.5 periods.
@@ -137,11 +138,56 @@ class ControlTiming:
 
 
 @dataclass(frozen=True)
+class TimeBase:
+    """
+    The joint states' stamps against the recorder's wall clock (a realtime run's time base).
+
+    In a realtime run a state is stamped with the instant it describes, on the system clock,
+    and the recorder logs it when it arrives: ``log - stamp`` is the delay of the state, and
+    its change over the run is the drift of the simulated arm from the wall clock.
+
+    Attributes
+    ----------
+    wall_clock
+        Whether the stamps are on the wall clock (within a minute of the log times); a
+        lockstep run's are simulated time, and the other figures are then ``nan``.
+    sim_wall_ratio
+        Stamp span over log-time span of the states (1 for an arm that keeps the wall clock).
+    lag_us
+        ``log - stamp`` of the states [µs].
+    end_lag_us
+        ``log - stamp`` of the last state [µs].
+    drift_us
+        Median lag over the last second minus that over the first second [µs].
+
+    """
+
+    wall_clock: bool
+    sim_wall_ratio: float
+    lag_us: Stats | None
+    end_lag_us: float
+    drift_us: float
+
+    def problem(self, max_ratio_error: float = 1e-3, max_drift_s: float = 0.05) -> str:
+        """Return why the simulated time did not keep the wall clock, or ''."""
+        if not self.wall_clock:
+            return ''
+        if not abs(self.sim_wall_ratio - 1.0) <= max_ratio_error:
+            return (f'simulated time / wall time = {self.sim_wall_ratio:.6f}, more than '
+                    f'{max_ratio_error:g} from 1')
+        if not abs(self.drift_us) <= max_drift_s * 1e6:
+            return (f'the joint states drifted {self.drift_us * 1e-3:.1f} ms from the wall '
+                    f'clock over the run (bound {max_drift_s * 1e3:g} ms)')
+        return ''
+
+
+@dataclass(frozen=True)
 class TimingReport:
-    """Per-topic timing and the control-loop timing of a run."""
+    """Per-topic timing, the control-loop timing and the time base of a run."""
 
     topics: tuple[TopicTiming, ...]
     control: ControlTiming | None
+    time_base: TimeBase | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Return plain data for JSON (NaN becomes ``None``)."""
@@ -257,7 +303,7 @@ def control_timing(run: RunData, late_threshold_s: float | None = None) -> Contr
     threshold_ns = period_ns if late_threshold_s is None else late_threshold_s * 1e9
     unanswered = ~np.isin(s_stamp, c_stamp, assume_unique=True)
     if len(c_stamp):
-        unanswered &= s_stamp <= c_stamp[-1]
+        unanswered &= (s_stamp >= c_stamp[0]) & (s_stamp <= c_stamp[-1])
     gaps = dt > GAP_FACTOR * period_ns
     gap_cycles = int(np.sum(np.rint(dt[gaps] / period_ns) - 1))
     return ControlTiming(
@@ -266,6 +312,42 @@ def control_timing(run: RunData, late_threshold_s: float | None = None) -> Contr
         late_threshold_us=threshold_ns * 1e-3, late=int(np.sum(latency > threshold_ns)),
         missed=int(np.sum(unanswered)), gaps=int(np.sum(gaps)), gap_cycles=gap_cycles,
         unmatched_commands=len(c_stamp) - len(common))
+
+
+def time_base(run: RunData, window_s: float = 1.0) -> TimeBase | None:
+    """
+    Return the time base of the run's joint states, or ``None`` without stamped states.
+
+    Parameters
+    ----------
+    run
+        The run.
+    window_s
+        Length of the first and last windows whose median lags give the drift [s].
+
+    Returns
+    -------
+    TimeBase or None
+        The figures.
+
+    """
+    states = run.get(run.names.states)
+    if states is None or states.stamp_ns is None or len(states.stamp_ns) < 2:
+        return None
+    stamp = states.stamp_ns.astype(np.int64)
+    log = states.log_ns.astype(np.int64)
+    lag = (log - stamp).astype(float)
+    if not abs(float(np.median(lag))) < 60e9:
+        return TimeBase(False, math.nan, None, math.nan, math.nan)
+    order = np.argsort(log, kind='stable')
+    stamp, log, lag = stamp[order], log[order], lag[order]
+    log_span = float(log[-1] - log[0])
+    ratio = float(stamp[-1] - stamp[0]) / log_span if log_span > 0 else math.nan
+    window = int(window_s * 1e9)
+    first = lag[log <= log[0] + window]
+    last = lag[log >= log[-1] - window]
+    return TimeBase(True, ratio, Stats.of(lag, 1e-3), float(lag[-1]) * 1e-3,
+                    float(np.median(last) - np.median(first)) * 1e-3)
 
 
 def timing_report(run: RunData, late_threshold_s: float | None = None) -> TimingReport:
@@ -287,4 +369,4 @@ def timing_report(run: RunData, late_threshold_s: float | None = None) -> Timing
     """
     topics = [topic_timing(run, t) for t in run.series]
     return TimingReport(topics=tuple(t for t in topics if t is not None),
-                        control=control_timing(run, late_threshold_s))
+                        control=control_timing(run, late_threshold_s), time_base=time_base(run))

@@ -2,7 +2,10 @@
 ``resonant-ctrl analyze BAG``: Table 1 per loop, timing, report and plots of a recorded run.
 
 Exit status: 0 on success (also for a bag that was not closed, with a warning), 2 for a path
-that is not a bag, a bag without the tip topics, or no trajectory period; 1 for other failures.
+that is not a bag, a bag without the tip topics, or no trajectory period; 1 for other failures,
+and for a realtime run whose simulated arm did not keep the wall clock (simulated / wall time
+more than 0.001 from 1, or the joint states drifting more than 50 ms from the recorder's clock:
+:meth:`resonant_ctrl.analysis.timing.TimeBase.problem`), after the report is written.
 Runnable on its own: ``python -m resonant_ctrl.cli.analyze BAG``.
 """
 
@@ -137,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     -------
     int
         Exit status: 0 ok (warnings on stderr), 2 not a bag / missing topics / no period,
-        1 other errors.
+        1 other errors or a realtime run off the wall clock.
 
     """
     try:
@@ -172,6 +175,12 @@ def run(args: argparse.Namespace) -> int:
         print(f'plots:  {files.folder} ({", ".join(p.name for p in files.plots)})')
     if compare is not None:
         print(f'compared with {compare.path}: see the comparison table in {files.markdown}')
+    base = analysis.timing.time_base
+    problem = base.problem() if base is not None else ''
+    if problem:
+        print(f'resonant-ctrl analyze: error: the run did not keep the wall clock: {problem}; '
+              'its figures do not describe a realtime loop', file=sys.stderr)
+        return 1
     return 0
 
 

@@ -8,6 +8,10 @@ Example::
 
 The whole effective configuration is checked before any process starts (unknown keys, values
 out of range, an unreachable path, an unwritable bag folder: exit code 2, nothing started).
+
+After a lockstep run of a planned length the bag is checked: every step's reference, setpoint,
+state and command, and every ``/clock`` tick, once and in order
+(:mod:`resonant_ctrl.analysis.integrity`); a bag that misses any fails the run (exit 1).
 """
 
 from __future__ import annotations
@@ -93,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
         code = Supervisor(plan).run()
     if args.bag is not None:
         _report_bag(args.bag)
+        if code == 0:
+            code = _check_steps(args.bag, plan.parameters)
     if code == 0 and args.bag is not None and not args.no_analysis:
         code = _analyse(args.bag, args.report)
     return code
@@ -114,6 +120,22 @@ def _report_bag(bag: Path) -> None:
     if truncated:
         print(f'[run] the bag {bag} was not closed cleanly: {count} messages are readable '
               '(up to its last complete chunk)')
+
+
+def _check_steps(bag: Path, parameters: dict) -> int:
+    """Lockstep: fail (1) unless the bag holds every planned message of the step topics."""
+    from resonant_ctrl.analysis.integrity import check_lockstep_bag, lockstep_plan
+    plan = lockstep_plan(parameters)
+    if plan is None or not plan.topics:
+        return 0
+    problems = check_lockstep_bag(bag, plan)
+    for problem in problems:
+        print(f'[run] FAILED: the lockstep bag {bag} is incomplete: {problem}')
+    if problems:
+        return 1
+    print('[run] the bag holds every step of the run: ' + ', '.join(
+        f'{plan.expected_count(t)} on {t}' for t in plan.topics))
+    return 0
 
 
 def _analyse(bag: Path, report: Path | None) -> int:

@@ -38,6 +38,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument('--baseline', choices=('pd', 'pid'), default=None,
                         help='simulate the lambda-tuned PD or PID baseline of the same motors '
                              'and lambda instead of the resonant controllers, for comparison')
+    parser.add_argument('--delay', type=float, default=0.0, metavar='S',
+                        help='input delay [s], 0 <= S < ts: each command applied S after its '
+                             'sample, as in a realtime loop that answers in S (default 0, the '
+                             "paper's sampled loop)")
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.set_defaults(handler=run)
     return parser
@@ -54,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         result, period = simulate_config(args.config or default_config(), args.loops,
                                          args.lambda_factor, args.omega0, args.harmonics,
-                                         parse_overrides(args.param), args.baseline)
+                                         parse_overrides(args.param), args.baseline,
+                                         args.delay)
     except ValueError as error:
         print(f'resonant-ctrl simulate: error: {error}', file=sys.stderr)
         return 2

@@ -193,6 +193,7 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
     set_parameter(data, 'trajectory', 'duration', duration)
     subscribers = 2 + (1 if bag is not None else 0)
     set_parameter(data, 'motor_sim', 'wait_for_subscribers', subscribers)
+    set_parameter(data, 'trajectory', 'wait_for_subscribers', subscribers - 1)
     names = list(GRAPH_NODES)
     if bag is not None:
         set_parameter(data, LOGGER, 'bag_path', str(bag))

@@ -4,6 +4,10 @@ Run the node processes of a plan: stream their logs, show progress, stop them in
 The run ends when the simulator finishes (its ``finished:`` line, then exit 0 after the planned
 number of steps). Then the graph is stopped (controller, trajectory, ik; the simulator is left
 to exit by itself) and the logger last, so that it records everything and finalises the bag.
+In lockstep with a bag the other nodes are stopped only once the logger says it has received
+every planned step (its ``recorded every step:`` line, :data:`RECORDING_TIMEOUT` at most): a
+reliable publisher that goes away takes the messages the recorder has not acknowledged yet
+with it (re-sending waits for the next heartbeat, up to 3 s with Fast DDS's defaults).
 In realtime mode the controller is stopped as soon as the simulator says it has finished, not
 once its process has exited: that can take longer than the controller's ``stale_timeout``, and
 its watchdog would report the joint states stale (ERROR) at the end of every realtime run.
@@ -29,9 +33,19 @@ from resonant_ctrl.graph.plan import GraphPlan, LOGGER
 _PROGRESS = re.compile(r'progress step=(\d+) sim_time=([0-9.]+) rtf=([0-9.]+)')
 #: The simulator's last log line, when it has run its steps (resonant_ctrl.nodes.motor_sim).
 _FINISHED = re.compile(r'\bfinished: \d+ steps, sim_time=')
+#: What each node got of real-time scheduling (resonant_ctrl.nodes.common).
+_SCHEDULING = re.compile(r'\bscheduling: (.*)')
 #: The recorder's line when a write to the bag failed (resonant_ctrl.nodes.mcap_logger).
 _RECORDING_FAILED = re.compile(r'\brecording failed: (.*)')
+#: The recorder's line when it has every planned message of a lockstep run (mcap_logger).
+_RECORDED_EVERY_STEP = re.compile(r'\brecorded every step: ')
 STOP_TIMEOUT = 10.0
+#: Lockstep: how long the other nodes keep running after the simulator finished, for the
+#: recorder to receive every step [s] (it lags by seconds at most; a lost message never comes,
+#: and ``resonant-ctrl run`` then reports it from the bag).
+RECORDING_TIMEOUT = 15.0
+#: After the last node stopped: how long its remaining output may take to arrive [s].
+OUTPUT_TIMEOUT = 10.0
 #: Below this much free space on the bag's file system the recording is failing.
 LOW_FREE_BYTES = 64 * 1024
 #: Linux: start each node through ``setpriv --pdeathsig SIGTERM`` so that it stops cleanly
@@ -102,6 +116,11 @@ class Supervisor:
         self.disk_full = False
         #: The simulator printed its ``finished:`` line (it exits by itself).
         self.sim_finished = False
+        #: The recorder printed its ``recorded every step:`` line (lockstep).
+        self.recorded_every_step = False
+        self._readers: list[threading.Thread] = []
+        #: What each graph node said of its scheduling.
+        self.scheduling: dict[str, str] = {}
 
     # -- processes ------------------------------------------------------------------------
 
@@ -116,8 +135,10 @@ class Supervisor:
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
                 start_new_session=True)
             self.processes[launch.name] = process
-            threading.Thread(target=self._read, args=(launch.name.ljust(width), process.stdout),
-                             daemon=True).start()
+            reader = threading.Thread(target=self._read, daemon=True,
+                                      args=(launch.name.ljust(width), process.stdout))
+            reader.start()
+            self._readers.append(reader)
 
     def _read(self, name: str, stream: IO[str]) -> None:
         for line in stream:
@@ -188,13 +209,26 @@ class Supervisor:
                 self._print(f'[{name}] {line}')
                 if name.strip() == 'motor_sim' and _FINISHED.search(line):
                     self.sim_finished = True
+                scheduling = _SCHEDULING.search(line) if name.strip() != LOGGER else None
+                if scheduling:
+                    self._scheduled(name.strip(), scheduling.group(1))
                 failed = _RECORDING_FAILED.search(line) if name.strip() == LOGGER else None
                 if failed:
                     self._recording_failed(failed.group(1))
+                if name.strip() == LOGGER and _RECORDED_EVERY_STEP.search(line):
+                    self.recorded_every_step = True
             try:
                 name, line = self.lines.get_nowait()
             except queue.Empty:
                 return
+
+    def _scheduled(self, name: str, what: str) -> None:
+        """Print one line once every graph node has said what scheduling it got."""
+        self.scheduling[name] = what
+        graph = [n.name for n in self.plan.nodes if n.name != LOGGER]
+        if self.plan.mode == 'realtime' and len(self.scheduling) == len(graph):
+            self._print('[run] scheduling: ' + '; '.join(
+                f'{n} {self.scheduling[n]}' for n in graph if n in self.scheduling))
 
     def _check_disk(self) -> None:
         """Report once when the bag's file system is (nearly) full."""
@@ -225,6 +259,34 @@ class Supervisor:
             return
         if not any(f.startswith('recording:') for f in self.failures):
             self.failures.append(f'recording: {error}')
+
+    def _wait_for_the_recording(self) -> None:
+        """
+        Lockstep, the simulator finished: wait until the recorder has every planned step.
+
+        Until then the trajectory, ik and the controller keep running, so that the messages
+        the recorder still lacks can be re-sent (reliable streams). Returns early if the
+        recorder stops; after :data:`RECORDING_TIMEOUT` it says so and the run goes on.
+        """
+        logger = self.processes.get(LOGGER)
+        if self.plan.mode != 'lockstep' or logger is None or not self.plan.loops:
+            return
+        deadline = time.monotonic() + RECORDING_TIMEOUT
+        while not self.recorded_every_step and logger.poll() is None:
+            if time.monotonic() >= deadline:
+                self._print(f'[run] the recorder has not received every step {RECORDING_TIMEOUT:g}'
+                            ' s after the simulator finished: stopping the graph')
+                return
+            self._drain(0.1)
+            self._check_disk()
+
+    def _finish_output(self) -> None:
+        """Print what the stopped nodes wrote last: read their output to its end."""
+        deadline = time.monotonic() + OUTPUT_TIMEOUT
+        for reader in self._readers:
+            reader.join(max(0.0, deadline - time.monotonic()))
+        while not self.lines.empty():
+            self._drain(0.0)
 
     # -- the run --------------------------------------------------------------------------
 
@@ -260,6 +322,8 @@ class Supervisor:
                         self.failures.append(f'motor_sim {describe_exit(sim)}')
                         self._print('[run] motor_sim stopped during the run: stopping the '
                                     'graph (logger last)')
+                    elif self.sim_finished:
+                        self._wait_for_the_recording()
                     break
                 died = [(n, p.returncode) for n, p in self.processes.items()
                         if n != 'motor_sim' and p.poll() is not None]
@@ -285,9 +349,7 @@ class Supervisor:
         for name, process in self.processes.items():
             if name not in reported and process.returncode not in (0, -signal.SIGINT, None):
                 self.failures.append(f'{name} {describe_exit(process.returncode)}')
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline and not self.lines.empty():
-            self._drain(0.05)
+        self._finish_output()
         for failure in self.failures:
             self._print(f'[run] FAILED: {failure}')
         if interrupted:

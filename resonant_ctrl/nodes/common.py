@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
+import signal
 import sys
 from typing import Any, Callable, Sequence
 
@@ -16,9 +18,11 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from resonant_ctrl.config import check_node_arguments
 from resonant_ctrl.monitoring import JOINT_NAMES as _JOINT_NAMES
 from resonant_ctrl.params import ParamSpec, spec_table
+from resonant_ctrl.scheduling import enter_realtime, parse_cpus, RealtimeStatus
 
 #: The 1 kHz streams: reliable, deep enough that a subscriber lagging up to 10 s behind (the
 #: recorder on a loaded machine) loses nothing, and transient-local so that a subscriber whose
@@ -169,14 +173,26 @@ def diagnostics_array(node: Node, name: str, level: bytes, message: str,
     return array
 
 
-def until_shutdown(node: Node, callback: Callable[[], None]) -> Callable[[], None]:
+def until_shutdown(node: Node, callback: Callable[..., None]) -> Callable[..., None]:
     """
-    Wrap a timer callback so that a publish racing the shutdown does not log a traceback.
+    Wrap a callback so that one racing an external shutdown does not log a traceback.
 
-    On SIGINT the context is shut down while the executor may still fire a due timer, whose
-    publish then fails ("publisher's context is invalid"): such an error is ignored once the
-    context is no longer ok, and raised otherwise.
+    :func:`run_node` stops spinning before it shuts the context down, so its nodes' callbacks
+    never see an invalid context; a node spun by someone else may (the context shut down
+    while a due timer or a message is handled: "publisher's context is invalid"). Such an
+    error is ignored once the context is no longer ok, and raised otherwise.
     """
+    # rclpy passes a TimerInfo to a timer callback that takes an argument: the wrapper takes
+    # one (a subscription's message) only if the callback does.
+    if inspect.signature(callback).parameters:
+        def guarded_message(message: Any) -> None:
+            try:
+                callback(message)
+            except Exception:  # noqa: B902 - re-raised unless the node is shutting down
+                if node.context.ok():
+                    raise
+        return guarded_message
+
     def guarded() -> None:
         try:
             callback()
@@ -184,6 +200,74 @@ def until_shutdown(node: Node, callback: Callable[[], None]) -> Callable[[], Non
             if node.context.ok():
                 raise
     return guarded
+
+
+class TakenSubscription:
+    """
+    A subscription that no executor spins: the node takes its messages when it wants them.
+
+    It lives on a helper node of the same context (so the executor is never woken by it); a
+    node reads a stream by sampling (the latest message) or drains it where it needs the data,
+    instead of paying a wake-up and a callback per message.
+    """
+
+    def __init__(self, node: Node, msg_type: Any, topic: str, qos: QoSProfile,
+                 purpose: str) -> None:
+        """Subscribe to ``topic`` (resolved against ``node``: remappings apply) with ``qos``."""
+        self.msg_type = msg_type
+        self.helper = Node(f'_{node.get_name()}_{purpose}', namespace=node.get_namespace(),
+                           context=node.context, use_global_arguments=False,
+                           enable_rosout=False, start_parameter_services=False)
+        self.subscription = self.helper.create_subscription(
+            msg_type, node.resolve_topic_name(topic), lambda _: None, qos)
+
+    def take(self) -> Any:
+        """Return the oldest message not taken yet, or None."""
+        handle = self.subscription.handle
+        with handle:
+            taken = handle.take_message(self.msg_type, False)
+        return None if taken is None else taken[0]
+
+    def destroy(self) -> None:
+        """Destroy the helper node and its subscription."""
+        self.helper.destroy_node()
+
+
+class _Stop:
+    """Set by a signal or a node that has finished: :func:`run_node` stops spinning."""
+
+    requested = False
+
+
+def request_stop(node: Node, exit_code: int = 0) -> None:
+    """Finish the process: :func:`run_node` leaves its loop and exits with ``exit_code``."""
+    if exit_code:
+        node.exit_code = exit_code
+    _Stop.requested = True
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    _Stop.requested = True
+
+
+def enter_realtime_scheduling(node: Node, values: dict[str, Any]) -> RealtimeStatus:
+    """
+    Apply the node's ``rt_priority``, ``lock_memory``, ``cpus`` and ``freeze_gc``; log it.
+
+    Call it at the end of the node's constructor, once every thread of the middleware exists.
+    A refusal by the OS is one warning; the node goes on with normal scheduling. In lockstep
+    nothing is applied: time waits for the graph there, and a FIFO graph would only take the
+    CPU from everything else on the machine.
+    """
+    if values['mode'] != 'realtime':
+        return RealtimeStatus()
+    status = enter_realtime(values['rt_priority'], values['lock_memory'],
+                            parse_cpus(values['cpus']), values['freeze_gc'])
+    logger = node.get_logger()
+    logger.info(f'scheduling: {status.summary()}')
+    for refusal in status.refused:
+        logger.warning(f'{refusal}; going on with what the OS allows')
+    return status
 
 
 def make_executor() -> Any:
@@ -209,8 +293,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     20 with the executor shut down first), and nothing is left for the interpreter's own
     teardown to do.
 
-    SIGINT and SIGTERM shut the context down (rclpy's signal handlers); a node that finishes
-    by itself sets ``node.exit_code`` and calls ``rclpy.shutdown()``. With ``name`` and
+    SIGINT and SIGTERM end the spinning (the process's own handlers, not rclpy's, which shut
+    the context down from the signal handler while a callback may still be publishing: the
+    "publisher's context is invalid" FATAL tracebacks at the end of a run); the executor, the
+    node and then the context are shut down in that order. A node that finishes by itself
+    calls :func:`request_stop` (or ``rclpy.shutdown()``). With ``name`` and
     ``specs``, the params files and ``-p`` overrides of the command line are checked first
     (:func:`resonant_ctrl.config.check_node_arguments`). A bad configuration (that check, a
     params file rcl cannot parse, a ``ValueError`` or a parameter exception while building the
@@ -220,7 +307,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     try:
         if name is not None and specs is not None:
             check_node_arguments(name, specs, argv)
-        rclpy.init(args=argv)
+        _Stop.requested = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, _on_signal)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except ValueError as error:  # ConfigError: the message names the file and the node
         print(f'[ERROR] {error}', file=sys.stderr)
         return 2
@@ -237,7 +327,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         executor.add_node(node)
         # spin_once in a loop rather than spin(): the EventsExecutor's spin() in the Kilted
         # wheels busy-waits at 100 % CPU and ignores SIGTERM (measured: see docs/performance.md).
-        while rclpy.ok():
+        while rclpy.ok() and not _Stop.requested:
             executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -6,7 +6,14 @@ Subscribes ``/joint_setpoints`` and ``/joint_states`` (sensor_msgs/JointState) a
 = motor voltages [V], stamped with the stamp of the state it answers) and ``/diagnostics``.
 
 In lockstep mode a command is computed when the setpoint and the state with the same stamp
-have both arrived; in realtime mode every state is answered at once with the latest setpoint.
+have both arrived; in realtime mode every state is answered at once, with the setpoint of its
+own instant: the references are published ahead on the same sample grid (in bursts, taken from
+an unspun subscription when a state arrives: no wake-up per setpoint), so the setpoint
+stamped like the state is normally there, and otherwise the latest earlier one is extrapolated
+with its velocity (:class:`resonant_ctrl.controller.setpoints.SetpointBuffer`; the counts are on
+``/diagnostics``). A state from before the first setpoint is not answered (the path has not
+started). In realtime the process runs on real-time scheduling (``rt_priority``,
+``lock_memory``, ``freeze_gc``, ``cpus``: :mod:`resonant_ctrl.scheduling`).
 
 Bad input (NaN or infinite values, joint angles beyond ±1000 rad, wrong joint names or array
 lengths, stamps out of order or more than ``future_tolerance`` ahead) is dropped and counted by
@@ -29,12 +36,15 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from resonant_ctrl.config import bank_settings
 from resonant_ctrl.controller.bank import ControllerBank
+from resonant_ctrl.controller.setpoints import SetpointBuffer
 from resonant_ctrl.monitoring import (
     DropCounter, Freshness, joint_positions, joint_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, JOINT_NAMES, LATCHED_QOS,
-    ParameterGuard, run_node, stamp_to_ns, stream_qos, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, enter_realtime_scheduling,
+    JOINT_NAMES, LATCHED_QOS, ParameterGuard, run_node, stamp_to_ns, stream_qos, TakenSubscription,
+    until_shutdown)
 from resonant_ctrl.params import CONTROLLER, JOINTS
+from resonant_ctrl.scheduling import collect_garbage
 from resonant_ctrl.timing import LoopStatistics
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -73,6 +83,7 @@ class ControllerNode(Node):
         self.pending_setpoints: dict[int, tuple[float, float, float]] = {}
         self.pending_states: dict[int, tuple[float, float, float]] = {}
         self.latest_setpoint: tuple[float, float, float] | None = None
+        self.setpoints = SetpointBuffer(horizon_ns=int(self.values['stale_timeout'] * 1e9))
         self.unanswered: list[tuple[Any, tuple, tuple]] = []
         self.last_stamp: Any = None
         self.nonfinite_outputs = 0
@@ -89,15 +100,26 @@ class ControllerNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
         qos = stream_qos(self.values['mode'])
-        self.create_subscription(JointState, 'joint_setpoints', self._on_setpoint, qos)
-        self.create_subscription(JointState, 'joint_states', self._on_state, qos)
-        self.create_subscription(Float64, 'trajectory/omega0', self._on_omega0, LATCHED_QOS)
+        self.setpoint_reader: TakenSubscription | None = None
+        if self.lockstep:
+            self.create_subscription(JointState, 'joint_setpoints',
+                                     until_shutdown(self, self._on_setpoint), qos)
+        else:
+            # The setpoints arrive ahead, in bursts: taken when a state needs them, they cost
+            # the critical process no wake-up and no callback of their own.
+            self.setpoint_reader = TakenSubscription(self, JointState, 'joint_setpoints', qos,
+                                                     'setpoint_reader')
+        self.create_subscription(JointState, 'joint_states', until_shutdown(self, self._on_state),
+                                 qos)
+        self.create_subscription(Float64, 'trajectory/omega0',
+                                 until_shutdown(self, self._on_omega0), LATCHED_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(self.values['diagnostics_period'],
                           until_shutdown(self, self._publish_diagnostics))
         if not self.lockstep:
             self.create_timer(min(self.values['stale_timeout'] / 4.0, 0.05),
                               until_shutdown(self, self._watchdog))
+        self.scheduling = enter_realtime_scheduling(self, self.values)
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -211,6 +233,7 @@ class ControllerNode(Node):
         setpoint, stamp = accepted
         if not self.lockstep:
             self.latest_setpoint = setpoint
+            self.setpoints.add(stamp, setpoint, msg.velocity)
             if self.setpoint_age.seen(time.monotonic()):
                 self._recovered('setpoints')
             return
@@ -220,7 +243,17 @@ class ControllerNode(Node):
         else:
             self._answer(msg.header.stamp, setpoint, state)
 
+    def _take_setpoints(self) -> None:
+        reader = self.setpoint_reader
+        assert reader is not None
+        message = reader.take()
+        while message is not None:
+            self._on_setpoint(message)
+            message = reader.take()
+
     def _on_state(self, msg: JointState) -> None:
+        if not self.lockstep:
+            self._take_setpoints()
         accepted = self._accepted('states', msg, self.state_gate)
         if accepted is None:
             return
@@ -235,7 +268,9 @@ class ControllerNode(Node):
                 if self.setpoint_age.stale:
                     self._answer_stale(msg.header.stamp, state)
                 else:
-                    self._answer(msg.header.stamp, self.latest_setpoint, state)
+                    setpoint = self.setpoints.at(stamp)
+                    if setpoint is not None:
+                        self._answer(msg.header.stamp, setpoint, state)
             return
         setpoint = self.pending_setpoints.pop(stamp, None)
         if setpoint is None:
@@ -296,6 +331,7 @@ class ControllerNode(Node):
         self.last_stamp = stamp
 
     def _watchdog(self) -> None:
+        self._take_setpoints()
         now = time.monotonic()
         if self.setpoint_age.expired(now):
             self._went_stale('setpoints', self.setpoint_age)
@@ -331,6 +367,7 @@ class ControllerNode(Node):
     # -- diagnostics ----------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
+        collect_garbage(self.scheduling)
         summary = self.stats.summary_and_reset()
         stale = [name for name, age in (('setpoints', self.setpoint_age),
                                         ('joint states', self.state_age)) if age.stale]
@@ -355,11 +392,22 @@ class ControllerNode(Node):
             values['state_age_s'] = self.state_age.age()
             values['stale_events'] = self.stale_events
             values['safe_cycles'] = self.safe_cycles
+            values['setpoints_exact'] = self.setpoints.exact
+            values['setpoints_extrapolated'] = self.setpoints.extrapolated
+            values['states_before_first_setpoint'] = self.setpoints.missing
+        values.update(self.scheduling.values())
         if self.bank is not None:
             values['omega0'] = self.bank.settings.omega0
             values['saturated_joints'] = sum(c.saturated for c in self.bank.controllers)
         self.diagnostics.publish(diagnostics_array(self, 'control loop', level, message,
                                                    values))
+
+    def destroy_node(self) -> None:
+        """Destroy the setpoint reader, then this node."""
+        if self.setpoint_reader is not None:
+            self.setpoint_reader.destroy()
+            self.setpoint_reader = None
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -28,9 +28,11 @@ from resonant_ctrl.kinematics.arm import UnreachableError
 from resonant_ctrl.monitoring import (
     DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, JOINT_NAMES, ParameterGuard, run_node,
-    SAMPLED_QOS, stamp_to_ns, stream_qos, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, enter_realtime_scheduling,
+    JOINT_NAMES, ParameterGuard, run_node, SAMPLED_QOS, stamp_to_ns, stream_qos, TakenSubscription,
+    until_shutdown)
 from resonant_ctrl.params import arm_from, IK
+from resonant_ctrl.scheduling import collect_garbage
 from sensor_msgs.msg import JointState
 
 
@@ -61,16 +63,12 @@ class IkNode(Node):
         self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', qos)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        self.create_subscription(PointStamped, 'tip/reference', self._on_reference, qos)
-        self.sampler = None
+        self.create_subscription(PointStamped, 'tip/reference',
+                                 until_shutdown(self, self._on_reference), qos)
+        self.sampler: TakenSubscription | None = None
         if self.values['tip_actual_rate'] > 0.0:
-            self.sampler = Node(f'_{self.get_name()}_state_sampler',
-                                namespace=self.get_namespace(), context=self.context,
-                                use_global_arguments=False, enable_rosout=False,
-                                start_parameter_services=False)
-            self.state_sample = self.sampler.create_subscription(
-                JointState, self.resolve_topic_name('joint_states'), lambda _: None,
-                SAMPLED_QOS)
+            self.sampler = TakenSubscription(self, JointState, 'joint_states', SAMPLED_QOS,
+                                             'state_sampler')
             self.create_timer(1.0 / self.values['tip_actual_rate'],
                               until_shutdown(self, self._sample_state))
         self.create_timer(self.values['diagnostics_period'],
@@ -79,6 +77,7 @@ class IkNode(Node):
         self.get_logger().info(
             f'arm d1={arm.base_height} l2={arm.upper_arm} l3={arm.forearm} m, elbow '
             f'{self.values["arm.elbow"]}: reach {arm.reach_min:g} to {arm.reach_max:g} m')
+        self.scheduling = enter_realtime_scheduling(self, self.values)
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -131,11 +130,10 @@ class IkNode(Node):
         self.previous_stamp = stamp
 
     def _sample_state(self) -> None:
-        handle = self.state_sample.handle
-        with handle:
-            taken = handle.take_message(JointState, False)
-        if taken is not None:
-            self._on_state(taken[0])
+        assert self.sampler is not None
+        message = self.sampler.take()
+        if message is not None:
+            self._on_state(message)
 
     def _on_state(self, msg: JointState) -> None:
         self.counts['states'] += 1
@@ -156,6 +154,7 @@ class IkNode(Node):
         self.counts['tips'] += 1
 
     def _publish_diagnostics(self) -> None:
+        collect_garbage(self.scheduling)
         dropped = self.drops.total()
         new, self.last_dropped = dropped - self.last_dropped, dropped
         if new:
@@ -166,12 +165,13 @@ class IkNode(Node):
                                   f'{key}_out': count for key, count in self.counts.items()}
         values.update(self.drops.values())
         values['rejected_parameter_changes'] = self.guard.rejected
+        values.update(self.scheduling.values())
         self.diagnostics.publish(diagnostics_array(self, 'kinematics', level, message, values))
 
     def destroy_node(self) -> None:
         """Destroy the sampling helper node, then this one."""
         if self.sampler is not None:
-            self.sampler.destroy_node()
+            self.sampler.destroy()
             self.sampler = None
         super().destroy_node()
 

@@ -14,10 +14,18 @@ info (the Kilted EventsExecutor fails on callbacks that ask for it) and costs ab
 less CPU per message than a callback per message; see ``docs/recording.md``. The main node
 keeps the parameters, ``/diagnostics`` (counts, drops, backlog) and the graph discovery.
 
-On SIGINT/SIGTERM the queued messages are taken, the bag is closed and ``metadata.yaml``
+On SIGINT/SIGTERM every message still queued is taken, the bag is closed and ``metadata.yaml``
 written (:meth:`McapLoggerNode.destroy_node`, also reached when construction fails). After a
 SIGKILL the bag is readable up to the last closed chunk: chunks close every ``flush_interval``
 (log time while messages arrive, wall time when they stop).
+
+Every failed write to the bag, whether of a message, an idle flush or the close, is reported
+with one ``recording failed: ...`` line, the one ``resonant-ctrl run`` recognises.
+
+With the ``run_config`` of a lockstep run of a planned length
+(:func:`resonant_ctrl.analysis.integrity.lockstep_plan`), the recorder logs ``recorded every
+step: ...`` once it has received every planned message of the step topics and ``/clock``: the
+supervisor waits for that line before it stops the nodes that published them.
 """
 
 from __future__ import annotations
@@ -35,10 +43,12 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from resonant_ctrl import __version__
+from resonant_ctrl.analysis.integrity import lockstep_plan, LockstepPlan
 from resonant_ctrl.bag.recording import (
     compatible, offered_profile, run_config_metadata, RUN_CONFIG_RECORD, subscription_policy)
 from resonant_ctrl.bag.schemas import SchemaNotFoundError
 from resonant_ctrl.bag.writer import BagWriteError, BagWriter
+from resonant_ctrl.config import ConfigError, parse_params
 from resonant_ctrl.nodes.common import declare_parameters, DIAGNOSTICS_QOS, run_node
 from resonant_ctrl.params import MCAP_LOGGER
 
@@ -46,6 +56,20 @@ from resonant_ctrl.params import MCAP_LOGGER
 _WAIT_NS = 100_000_000
 #: Most messages taken from one subscription in a row before the others get their turn.
 _BATCH_LIMIT = 1000
+#: What the recorder logs when a lockstep run's every planned message has arrived (the
+#: supervisor, resonant_ctrl.graph.supervisor, waits for it).
+RECORDED_EVERY_STEP = 'recorded every step:'
+
+
+def planned_messages(metadata: dict[str, str]) -> LockstepPlan | None:
+    """Return the lockstep plan of the run whose ``run_config`` metadata is given, or None."""
+    text = metadata.get('params_yaml')
+    if not text:
+        return None
+    try:
+        return lockstep_plan(parse_params(text, 'run_config'))
+    except (ConfigError, ValueError, KeyError, TypeError):
+        return None
 
 
 def message_class(type_name: str) -> Any:
@@ -150,6 +174,10 @@ class McapLoggerNode(Node):
         # Replaced (never mutated) when a topic is added, so the thread reads it lock-free.
         self._entries: tuple[_Recorded, ...] = ()
         self.max_batch = 0
+        #: Lockstep: messages per topic that make the recording complete; None: no such plan.
+        plan = planned_messages(metadata)
+        self._expected = ({t: plan.expected_count(t) for t in plan.topics}
+                          if plan is not None and plan.topics else None)
         self.recorder = Node(f'{self.get_name()}_recorder', namespace=self.get_namespace(),
                              context=self.context, use_global_arguments=False,
                              enable_rosout=False, start_parameter_services=False)
@@ -270,7 +298,8 @@ class McapLoggerNode(Node):
                     stack.enter_context(self._wake.handle)
                     wait_set.add_guard_condition(self._wake.handle)
                     wait_set.wait(_WAIT_NS)
-                self._take(entries)
+                if self._take(entries) and self._expected is not None:
+                    self._check_complete(entries)
                 if self._flush_interval > 0.0:
                     self._flush_idle()
             except Exception as err:  # noqa: B902 - keep recording; shutdown ends the loop
@@ -278,16 +307,34 @@ class McapLoggerNode(Node):
                     break
                 logger.error(f'recording thread: {type(err).__name__}: {err}')
                 time.sleep(0.05)
-        # What arrived before the shutdown is still queued: take it.
+        # What arrived before the shutdown is still queued: take all of it (a batch per
+        # subscription and round, so more than one round when the recorder lags behind).
         try:
-            self._take(self._entries)
-        except Exception:  # noqa: B902 - the middleware may already be gone
-            pass
+            while self._take(self._entries):
+                pass
+        except Exception as err:  # noqa: B902 - the middleware may already be gone
+            print(f'[WARN] mcap_logger: taking the queued messages at shutdown failed: '
+                  f'{type(err).__name__}: {err}', flush=True)
 
-    def _take(self, entries: tuple[_Recorded, ...]) -> None:
-        """Take and write every queued message of every subscription (the hot path)."""
+    def _check_complete(self, entries: tuple[_Recorded, ...]) -> None:
+        """Lockstep: log :data:`RECORDED_EVERY_STEP` once every planned message is here."""
+        expected = self._expected
+        assert expected is not None
+        received = {entry.topic: entry.received for entry in entries}
+        if all(received.get(topic, 0) >= count for topic, count in expected.items()):
+            self._expected = None
+            self.get_logger().info(f'{RECORDED_EVERY_STEP} ' + ', '.join(
+                f'{count} on {topic}' for topic, count in expected.items()))
+
+    def _take(self, entries: tuple[_Recorded, ...]) -> int:
+        """
+        Take and write the queued messages of every subscription (the hot path).
+
+        Takes at most ``_BATCH_LIMIT`` per subscription; returns how many it took in all.
+        """
         write = self.writer.write
         time_ns = time.time_ns
+        total = 0
         for entry in entries:
             handle, msg_type, topic = entry.handle, entry.msg_type, entry.topic
             last_seq = entry.last_seq
@@ -320,14 +367,18 @@ class McapLoggerNode(Node):
                     except ValueError:
                         failed += 1
             if taken:
+                total += taken
                 entry.received += taken
                 entry.written += taken - failed
                 entry.errors += failed
                 if taken > self.max_batch:
                     self.max_batch = taken
+        return total
 
     def _report_write_failure(self, err: BagWriteError) -> None:
-        # One line that resonant-ctrl run's supervisor recognises (RECORDING_FAILED there).
+        # One line that resonant-ctrl run's supervisor recognises (_RECORDING_FAILED there),
+        # for every write that fails: a message's, an idle flush's (the disk may fill up on
+        # either, whichever closes the chunk that does not fit) and the close's.
         self.get_logger().error(f'recording failed: {err}; the bag keeps what was written '
                                 'before, later messages are not recorded')
 
@@ -354,7 +405,7 @@ class McapLoggerNode(Node):
             try:
                 writer.flush()
             except BagWriteError as err:
-                self.get_logger().error(f'flush failed: {err}')
+                self._report_write_failure(err)
             self._flushed = (writer.flushed_count, now)
 
     def _publish_diagnostics(self) -> None:
@@ -434,7 +485,9 @@ class McapLoggerNode(Node):
         try:
             writer.close()
         except BagWriteError as err:
-            print(f'[ERROR] mcap_logger: cannot close {writer.path}: {err}', flush=True)
+            # Printed, not logged (see below); in the form the supervisor recognises.
+            print(f'[ERROR] mcap_logger: recording failed: cannot close {writer.path}: {err}',
+                  flush=True)
             self.exit_code = 1
             return
         entries = getattr(self, '_entries', ())

@@ -8,11 +8,21 @@ Subscribes ``/motor_commands`` (sensor_msgs/JointState, ``effort`` = voltages); 
 when the command stamped ``k ts`` has arrived, so a run is deterministic. It waits for its
 subscribers before step 0 and gives up, naming the topic and the step, after ``timeout``.
 
-``realtime``: a wall-clock timer steps at ``1/ts`` with the latest command held (zero-order
-hold); commands that did not answer the previous state in time are counted as late. Like an
-amplifier with a watchdog, the simulator applies zero volts when no valid command has arrived
-for ``command_timeout`` (the controller died or hangs), reports ERROR, and takes commands
-again as soon as they return.
+``realtime``: the simulated arm lives on the wall clock, on the grid of instants ``k ts`` of
+the system clock that every realtime stamp uses (:class:`resonant_ctrl.sim.wallclock.
+WallClockPlant`). A 1 kHz timer advances the motors to the latest grid instant that has passed
+(a late or skipped tick loses no time: the samples in between are integrated, and only the
+latest is published) and publishes the state stamped with the instant it describes. A command
+is applied from the instant it arrives, as an amplifier applies it; until the next one the
+voltage holds. Commands answering a state after the next instant are counted as late, and
+periods without an answer as held, on ``/diagnostics``. The first sample waits for
+``wait_for_subscribers`` subscribers of ``/joint_states`` (the recorder's among them), and
+``duration`` counts from the first command (the start of the path). Like an amplifier with a
+watchdog, the simulator applies zero volts when no valid command has arrived for
+``command_timeout`` (the controller died or hangs), reports ERROR, and takes commands again as
+soon as they return. The process runs on
+real-time scheduling (``rt_priority``, ``lock_memory``, ``freeze_gc``, ``cpus``:
+:mod:`resonant_ctrl.scheduling`).
 
 A command with wrong names or lengths, non-finite or absurd (beyond ±1000 V) voltages, or a
 stamp out of order or from the future (lockstep: not the current step) is dropped and counted
@@ -25,20 +35,27 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-import rclpy
 from rclpy.node import Node
 from resonant_ctrl.config import motor_bank, start_joint_positions
 from resonant_ctrl.monitoring import (
     DropCounter, Freshness, joint_positions, joint_problem, point_problem, StampGate,
     VALUE_LIMIT)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, JOINT_NAMES, ParameterGuard, run_node,
-    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, enter_realtime_scheduling,
+    JOINT_NAMES, ParameterGuard, request_stop, run_node, set_stamp, stamp_to_ns, STREAM_QOS,
+    stream_qos, until_shutdown)
 from resonant_ctrl.params import MOTOR_SIM
+from resonant_ctrl.scheduling import collect_garbage
+from resonant_ctrl.sim.wallclock import WallClockPlant
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 EXIT_TIMEOUT = 3
+#: Realtime: how long after its grid instant a tick is due [ns].
+_TICK_OFFSET_NS = 20_000
+#: Realtime: a tick that comes at most this early sleeps until its instant [ns] (the
+#: timer's phase drifting against the system clock), instead of publishing a period late.
+_EARLY_TICK_NS = 300_000
 
 
 def command_voltages(names: Any, effort: Any) -> tuple[float, float, float] | None:
@@ -77,8 +94,7 @@ class MotorSimNode(Node):
         self.total_steps = int(round(duration / self.values['ts'])) if duration > 0 else 0
         self.step = 0
         self.voltages = [0.0, 0.0, 0.0]
-        self.answered = True
-        self.late = 0
+        self.reported_late = 0
         self.stale = 0
         self.drops = DropCounter(('commands',))
         self.gate = StampGate(int(round(self.values['future_tolerance'] * 1e9)),
@@ -93,16 +109,23 @@ class MotorSimNode(Node):
                                                      stream_qos(self.values['mode']))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, 'motor_commands', self._on_command,
+        self.create_subscription(JointState, 'motor_commands',
+                                 until_shutdown(self, self._on_command),
                                  stream_qos(self.values['mode']))
+        self.plant: WallClockPlant | None = None
+        self.first_command_ns: int | None = None
         self.wall_start = time.monotonic()
         self.last_progress = self.wall_start
         if self.lockstep:
             self.clock_publisher = self.create_publisher(Clock, '/clock', STREAM_QOS)
             self.started = False
             self.waiting_since = time.monotonic()
-            self.create_timer(0.02, self._lockstep_watchdog)
+            self.create_timer(0.02, until_shutdown(self, self._lockstep_watchdog))
         else:
+            # Start the 1 kHz timer just after a grid instant, so that each tick publishes its
+            # state right after the instant it describes (rcl timers keep their phase).
+            now = time.time_ns()
+            time.sleep(((now // self.ts_ns + 1) * self.ts_ns + _TICK_OFFSET_NS - now) * 1e-9)
             self.create_timer(self.values['ts'], until_shutdown(self, self._realtime_tick))
             if self.command_age is not None:
                 self.create_timer(min(timeout / 4.0, 0.05),
@@ -112,6 +135,7 @@ class MotorSimNode(Node):
         self.get_logger().info(
             f'{self.values["mode"]} simulation, ts={self.values["ts"]} s, '
             f'{self.total_steps or "unlimited"} steps, start q={self.motors_positions()}')
+        self.scheduling = enter_realtime_scheduling(self, self.values)
 
     def motors_positions(self) -> list[float]:
         """Return the measured joint angles [rad]."""
@@ -135,10 +159,20 @@ class MotorSimNode(Node):
         period = self.values['progress_period']
         if period > 0 and now - self.last_progress >= period:
             self.last_progress = now
-            sim = self.step * self.values['ts']
+            sim = self._sim_time()
+            extra = ''
+            if self.plant is not None:
+                extra = (f' lag_max={self.plant.counts.max_lag_ns * 1e-6:.3f}ms '
+                         f'late={self.plant.counts.late_commands}')
             self.get_logger().info(
                 f'progress step={self.step} sim_time={sim:.3f} '
-                f'rtf={sim / max(now - self.wall_start, 1e-9):.3f}')
+                f'rtf={sim / max(now - self.wall_start, 1e-9):.3f}{extra}')
+
+    def _sim_time(self) -> float:
+        """Return the simulated time since the start [s] (realtime: since the first sample)."""
+        if self.plant is not None:
+            return self.plant.sim_time
+        return self.step * self.values['ts']
 
     # -- lockstep -------------------------------------------------------------------------
 
@@ -167,8 +201,7 @@ class MotorSimNode(Node):
 
     def _fail(self, what: str) -> None:
         self.get_logger().error(f'lockstep timeout: {what}')
-        self.exit_code = EXIT_TIMEOUT
-        rclpy.try_shutdown()
+        request_stop(self, EXIT_TIMEOUT)
 
     def _drop(self, reason: str, what: str = '') -> None:
         self.drops.add('commands', reason)
@@ -183,16 +216,24 @@ class MotorSimNode(Node):
             return
         stamp = stamp_to_ns(msg.header.stamp)
         if not self.lockstep:
+            arrival = time.time_ns()
             problem = self.gate.check(stamp)
             if problem:
                 self._drop(problem, f'stamp {stamp} ns')
                 return
+            plant = self.plant
+            if plant is None:
+                self._drop('future', 'before the first sample')
+                return
             self.voltages = [effort[0], effort[1], effort[2]]
+            plant.command(self.voltages, arrival, stamp)
+            if self.first_command_ns is None:
+                self.first_command_ns = stamp
+                self.get_logger().info(f'first command (answering the state stamped {stamp} '
+                                       'ns): the loop is closed')
             if self.command_age is not None and self.command_age.seen(time.monotonic()):
                 self.get_logger().info('motor commands are back: applying them')
                 self._publish_diagnostics()
-            if stamp == self.step * self.ts_ns + self.realtime_origin_ns():
-                self.answered = True
             return
         if stamp != self.step * self.ts_ns or not self.started:
             self.stale += 1
@@ -210,34 +251,48 @@ class MotorSimNode(Node):
 
     def _finish(self) -> None:
         wall = time.monotonic() - self.wall_start
-        sim = self.step * self.values['ts']
+        sim = self._sim_time()
+        extra = ''
+        if self.plant is not None:
+            counts = self.plant.counts
+            extra = (f', late_commands={counts.late_commands}, held_periods='
+                     f'{counts.held_periods}, skipped_samples={counts.skipped}, '
+                     f'max_lag={counts.max_lag_ns * 1e-6:.3f} ms')
         self.get_logger().info(
             f'finished: {self.step} steps, sim_time={sim:.3f} s, wall={wall:.3f} s, '
             f'rtf={sim / max(wall, 1e-9):.3f}, stale_commands={self.stale}, '
-            f'dropped_commands={self.drops.total()}')
-        rclpy.try_shutdown()
+            f'dropped_commands={self.drops.total()}{extra}')
+        request_stop(self)
 
     # -- realtime -------------------------------------------------------------------------
 
-    def realtime_origin_ns(self) -> int:
-        """Return the wall-clock origin of realtime stamps [ns] (0 in lockstep)."""
-        return self._origin_ns
-
-    _origin_ns = 0
-
     def _realtime_tick(self) -> None:
-        if self.step == 0 and self._origin_ns == 0:
-            self._origin_ns = self.get_clock().now().nanoseconds
-        else:
-            if not self.answered:
-                self.late += 1
-            self.motors.step(self.voltages)
-            self.step += 1
+        now = time.time_ns()
+        plant = self.plant
+        if plant is None:
+            if self.state_publisher.get_subscription_count() < self.values[
+                    'wait_for_subscribers']:
+                self.get_logger().info(
+                    f'waiting for {self.values["wait_for_subscribers"]} subscriber(s) of '
+                    f'{self.state_publisher.topic_name} before the first sample',
+                    throttle_duration_sec=5.0)
+                return
+            self.plant = plant = WallClockPlant(self.motors, now)
+            self.wall_start = self.last_progress = time.monotonic()
+        elif not plant.advance(now):
+            wait = plant.now_ns + self.ts_ns - now
+            if wait > _EARLY_TICK_NS:
+                return  # an extra tick
+            time.sleep(wait * 1e-9)
+            if not plant.advance(time.time_ns()):
+                return
+        if self.first_command_ns is not None:
+            self.step = (plant.now_ns - self.first_command_ns) // self.ts_ns
             if self.total_steps and self.step >= self.total_steps:
                 self._finish()
                 return
-        self.answered = False
-        self._publish_state(self._origin_ns + self.step * self.ts_ns)
+        self._publish_state(plant.now_ns)
+        plant.published()
         self._progress()
 
     def _command_watchdog(self) -> None:
@@ -246,20 +301,33 @@ class MotorSimNode(Node):
         if age.expired(time.monotonic()):
             self.command_timeouts += 1
             self.voltages = [0.0, 0.0, 0.0]
+            if self.plant is not None:
+                self.plant.hold(self.voltages, time.time_ns())
             self.get_logger().error(
                 f'no valid {self.resolve_topic_name("motor_commands")} for '
                 f'{age.age():.3f} s (command_timeout {age.timeout:g} s): zero volts applied')
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
+        collect_garbage(self.scheduling)
+        counts = self.plant.counts if self.plant is not None else None
+        late = counts.late_commands if counts is not None else 0
         if self.command_age is not None and self.command_age.stale:
             level, message = DiagnosticStatus.ERROR, 'no motor commands: zero volts applied'
-        elif self.late:
+        elif late > self.reported_late:
             level, message = DiagnosticStatus.WARN, 'late commands'
         else:
             level, message = DiagnosticStatus.OK, 'running'
+        self.reported_late = late
         values: dict[str, Any] = {
-            'steps': self.step, 'late_commands': self.late, 'stale_commands': self.stale}
+            'steps': self.step, 'late_commands': late, 'stale_commands': self.stale}
+        if counts is not None:
+            wall = time.monotonic() - self.wall_start
+            values.update({
+                'held_periods': counts.held_periods, 'skipped_samples': counts.skipped,
+                'max_lag_s': counts.max_lag_ns * 1e-9,
+                'sim_wall_ratio': self.plant.sim_time / wall if wall > 0 else 1.0})
+        values.update(self.scheduling.values())
         values.update(self.drops.values())
         values['voltages'] = ' '.join(f'{v:.6g}' for v in self.voltages)
         if self.command_age is not None:

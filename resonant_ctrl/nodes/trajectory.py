@@ -10,22 +10,34 @@ setpoints are already at the controller when the simulator's state arrives. A cl
 back restarts the references from there; one that jumps further ahead than the references
 a tick can release (``lookahead_steps`` + 1000 steps) is not caught up reference by reference
 but resynchronised (counted as ``clock_jumps``), so a bad ``/clock`` cannot flood the graph.
-In realtime mode a wall-clock timer publishes at ``rate``, evaluated at the time since the
-node started. The counts are on ``/diagnostics``.
+In realtime mode the references live on the same time base as the simulated arm: the grid of
+instants ``k / rate`` of the system clock. A timer wakes every ``publish_period`` and publishes
+each reference stamped up to ``lookahead_steps`` ahead of the wall clock (one message per
+reference, evaluated at its stamp), so the controller has the setpoint of each state's instant
+before the state. The path starts (t = 0 at the first grid instant after) once the loop is
+there: ``wait_for_subscribers`` subscribers of ``/tip/reference`` (ik, the recorder), a
+publisher of ``/motor_commands`` and the first ``/joint_states`` message (the simulator waits
+for its own subscribers, the recorder's among them), then ``start_delay`` later
+(``start: now`` starts at once); ``duration`` counts from there. The counts are on
+``/diagnostics``.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, LATCHED_QOS, ParameterGuard, run_node,
-    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, enter_realtime_scheduling,
+    LATCHED_QOS, ParameterGuard, run_node, SAMPLED_QOS, set_stamp, stamp_to_ns, STREAM_QOS,
+    stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import ellipse_from, TRAJECTORY
+from resonant_ctrl.scheduling import collect_garbage
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 
@@ -56,15 +68,34 @@ class TrajectoryNode(Node):
                                                  DIAGNOSTICS_QOS)
         self.create_timer(self.values['diagnostics_period'],
                           until_shutdown(self, self._publish_diagnostics))
+        #: Realtime: the stamp of the path's t = 0 (None: waiting for the graph).
+        self.start_ns: int | None = None
+        self.graph_since: float | None = None
+        self.states_seen = False
+        self.state_reader: TakenSubscription | None = None
         if self.values['mode'] == 'lockstep':
-            self.create_subscription(Clock, '/clock', self._on_clock, STREAM_QOS)
+            self.create_subscription(Clock, '/clock', until_shutdown(self, self._on_clock),
+                                     STREAM_QOS)
         else:
-            self.origin_ns = self.get_clock().now().nanoseconds
-            self.create_timer(1.0 / self.values['rate'], until_shutdown(self, self._on_timer))
+            ahead = self.values['lookahead_steps'] / self.values['rate']
+            if self.values['publish_period'] >= ahead:
+                raise ValueError(
+                    f'publish_period = {self.values["publish_period"]:g} s must be shorter '
+                    f'than the lookahead ({self.values["lookahead_steps"]} steps = {ahead:g} '
+                    's), or references would arrive after their instant')
+            # The simulator publishes once its subscribers (the recorder's among them) are
+            # there: its first state says the loop can start.
+            self.state_reader = TakenSubscription(self, JointState, 'joint_states', SAMPLED_QOS,
+                                                  'state_reader')
+            self.create_timer(self.values['publish_period'],
+                              until_shutdown(self, self._on_timer))
+            if self.values['start'] == 'now':
+                self._start(time.time_ns() + self.values['lookahead_steps'] * self.step_ns)
         self.get_logger().info(
             f'ellipse a={self.ellipse.a} b={self.ellipse.b} m at {self.ellipse.center}, '
             f'speed {self.ellipse.speed} m/s: period {self.ellipse.period:.6f} s, '
             f'omega0 {self.ellipse.omega0:.6f} rad/s')
+        self.scheduling = enter_realtime_scheduling(self, self.values)
 
     def _check(self, values: dict[str, Any]) -> None:
         ellipse = ellipse_from(values)  # raises ValueError naming the field
@@ -110,18 +141,69 @@ class TrajectoryNode(Node):
             self._publish(self.next_ns, self.next_ns * 1e-9)
             self.next_ns += self.step_ns
 
+    def _graph_ready(self) -> bool:
+        if not self.states_seen and self.state_reader is not None:
+            self.states_seen = self.state_reader.take() is not None
+        return (self.states_seen
+                and self.publisher.get_subscription_count() >= self.values['wait_for_subscribers']
+                and self.count_publishers(self.resolve_topic_name('motor_commands')) > 0)
+
+    def _start(self, at_ns: int) -> None:
+        if self.state_reader is not None:
+            self.state_reader.destroy()
+            self.state_reader = None
+        step = self.step_ns
+        self.start_ns = self.next_ns = -(-at_ns // step) * step
+        self.previous = None
+        self.get_logger().info(f'path starts at stamp {self.start_ns} ns')
+
     def _on_timer(self) -> None:
-        now = self.get_clock().now().nanoseconds
-        self._publish(now, (now - self.origin_ns) * 1e-9)
+        now = time.time_ns()
+        if self.start_ns is None:
+            if not self._graph_ready():
+                self.graph_since = None
+                self.get_logger().info(
+                    f'waiting for the loop: {self.values["wait_for_subscribers"]} '
+                    'subscriber(s) of tip/reference, a publisher of motor_commands and the '
+                    'first joint_states message', throttle_duration_sec=5.0)
+                return
+            if self.graph_since is None:
+                self.graph_since = time.monotonic()
+            if time.monotonic() - self.graph_since < self.values['start_delay']:
+                return
+            self._start(now + self.values['lookahead_steps'] * self.step_ns)
+        assert self.next_ns is not None
+        last_ns = now + self.values['lookahead_steps'] * self.step_ns
+        if self.end_ns:
+            last_ns = min(last_ns, self.start_ns + self.end_ns - 1)
+        if last_ns - self.next_ns > self.max_catch_up * self.step_ns:
+            self.clock_jumps += 1
+            self.get_logger().error(
+                f'the references fell {(last_ns - self.next_ns) * 1e-9:.3f} s behind the wall '
+                'clock: resynchronised there', throttle_duration_sec=1.0)
+            self.next_ns = last_ns - self.values['lookahead_steps'] * self.step_ns
+            self.previous = None
+        while self.next_ns <= last_ns:
+            self._publish(self.next_ns, (self.next_ns - self.start_ns) * 1e-9)
+            self.next_ns += self.step_ns
 
     def _publish_diagnostics(self) -> None:
+        collect_garbage(self.scheduling)
         level, message = DiagnosticStatus.OK, 'publishing'
         if self.clock_jumps:
             level, message = DiagnosticStatus.WARN, f'{self.clock_jumps} /clock jumps'
         values = {'references_out': self.published, 'clock_restarts': self.clock_restarts,
                   'clock_jumps': self.clock_jumps, 'omega0': self.ellipse.omega0,
                   'rejected_parameter_changes': self.guard.rejected}
+        values.update(self.scheduling.values())
         self.diagnostics.publish(diagnostics_array(self, 'reference', level, message, values))
+
+    def destroy_node(self) -> None:
+        """Destroy the state reader (if the path never started), then this node."""
+        if self.state_reader is not None:
+            self.state_reader.destroy()
+            self.state_reader = None
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -46,7 +46,7 @@ class LoopRun:
 
 def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors: MotorBank,
              steps: int, start: Sequence[float] | None = None, elbow: str = 'up',
-             baseline: str | None = None) -> LoopRun:
+             baseline: str | None = None, delay: float = 0.0) -> LoopRun:
     """
     Run the loop for ``steps`` steps of ``settings.ts``.
 
@@ -67,6 +67,10 @@ def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors:
     baseline
         ``'pd'`` or ``'pid'``: the λ-tuned baseline controllers of the same motors and λ
         (:mod:`resonant_ctrl.controller.baseline`) instead of the resonant ones.
+    delay
+        Input delay [s], ``0 <= delay < ts``: command k is applied from ``k ts + delay`` on, the
+        one before it until then, as in a realtime loop whose answer takes ``delay`` (the
+        amplifier applies a command when it arrives). 0 is the sampled loop of the paper.
 
     Returns
     -------
@@ -76,6 +80,9 @@ def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors:
     """
     bank = ControllerBank(settings) if baseline is None else BaselineBank(baseline, settings)
     ts = settings.ts
+    if not 0.0 <= delay < ts:
+        raise ValueError(f'delay must be >= 0 and < ts = {ts} s, got {delay!r}')
+    u_previous = (0.0, 0.0, 0.0)
     ts_ns = int(round(ts * 1e9))
     q0 = arm.inverse(ellipse.state(0.0).position, elbow=elbow) if start is None else start
     motors.reset_joints(list(q0))
@@ -97,7 +104,11 @@ def simulate(ellipse: Ellipse, arm: ArmGeometry, settings: BankSettings, motors:
         out['qd'][k] = setpoint
         out['q'][k] = measured
         out['u'][k] = u
-        motors.step(u)
+        if delay:
+            motors.step_segments((delay, ts - delay), (u_previous, u))
+            u_previous = (u[0], u[1], u[2])  # the bank reuses its output list
+        else:
+            motors.step(u)
     return LoopRun(np.arange(steps) * ts, out['ref'], out['act'], out['qd'], out['q'],
                    out['u'])
 
@@ -110,7 +121,7 @@ def loops_to_steps(loops: float, period: float, ts: float) -> int:
 def simulate_config(config: str, loops: float, lambda_factor: float | None = None,
                     omega0: float | None = None, harmonics: int | None = None,
                     overrides: dict[str, dict] | None = None,
-                    baseline: str | None = None) -> tuple[LoopRun, float]:
+                    baseline: str | None = None, delay: float = 0.0) -> tuple[LoopRun, float]:
     """
     Simulate the configuration of a params file (as ``resonant-ctrl run`` would start it).
 
@@ -132,6 +143,8 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
         (:func:`resonant_ctrl.config.parse_overrides`), e.g. the simulator's encoder.
     baseline
         ``'pd'`` or ``'pid'`` to simulate the λ-tuned baseline controllers instead.
+    delay
+        Input delay of the loop [s] (:func:`simulate`): the realtime graph's answer time.
 
     Returns
     -------
@@ -168,5 +181,6 @@ def simulate_config(config: str, loops: float, lambda_factor: float | None = Non
     motors = motor_bank(sim)
     start = start_joint_positions(sim)
     steps = int(round(loops * ellipse.period / settings.ts))
-    run = simulate(ellipse, arm, settings, motors, steps, start, sim['arm.elbow'], baseline)
+    run = simulate(ellipse, arm, settings, motors, steps, start, sim['arm.elbow'], baseline,
+                   delay)
     return run, ellipse.period

@@ -31,6 +31,8 @@ PAPER_GEAR_RATIOS = paper.GEAR_RATIOS
 
 # x**19 / 21! < 2e-20: enough terms of the series below for x < 1.
 _SERIES_TERMS = 18
+#: 1 / (k + 2)! for k = SERIES_TERMS .. 0, the coefficients of that series in Horner order.
+_SERIES = tuple(1.0 / math.factorial(order + 2) for order in range(_SERIES_TERMS, -1, -1))
 
 
 def zoh_coefficients(gain: float, time_constant: float,
@@ -60,8 +62,8 @@ def zoh_coefficients(gain: float, time_constant: float,
     # digit): sum x**2 * sum_k (-x)**k / (k + 2)! instead, which is exact to rounding for x < 1.
     if ratio < 1.0:
         series = 0.0
-        for order in range(_SERIES_TERMS, -1, -1):
-            series = 1.0 / math.factorial(order + 2) - ratio * series
+        for coefficient in _SERIES:
+            series = coefficient - ratio * series
         excess = ratio * ratio * series
     else:
         excess = ratio + math.expm1(-ratio)
@@ -233,15 +235,7 @@ class MotorModel:
             If ``voltage`` is NaN, or infinite with no finite ``voltage_limit``.
 
         """
-        u = float(voltage)
-        limit = self.voltage_limit
-        if u > limit:
-            u = limit
-        elif u < -limit:
-            u = -limit
-        elif u - u != 0.0:
-            # NaN, or an infinity that an infinite limit let through: either poisons the state.
-            raise ValueError(f'voltage must be finite (or clipped by voltage_limit), got {u!r}')
+        u = self._clipped(voltage)
         state = self._state
         omega = state.omega
         state.theta += self._a12 * omega + self._b1 * u
@@ -250,6 +244,66 @@ class MotorModel:
         state.steps += 1
         if state.rng is not None:
             state.noise = self.noise_std * state.rng.standard_normal()
+
+    def step_segments(self, segments: Sequence[tuple[float, float]]) -> None:
+        """
+        Advance one sample whose voltage changes inside it, exactly (ZOH over each segment).
+
+        This is how an amplifier applies commands that arrive at arbitrary instants: each
+        voltage holds from its arrival to the next one. One segment of length ``ts`` is
+        :meth:`step`, bit for bit.
+
+        Parameters
+        ----------
+        segments
+            ``(duration [s], voltage [V])`` pairs in time order; the durations are ``>= 0``
+            and sum to ``ts`` (to 1 ns).
+
+        Raises
+        ------
+        ValueError
+            If the durations are negative or do not sum to ``ts``, or a voltage is NaN.
+
+        """
+        if len(segments) == 1:
+            duration, voltage = segments[0]
+            if abs(duration - self.ts) > 1e-9:
+                raise ValueError(f'segment durations must sum to ts = {self.ts} s, got '
+                                 f'{duration}')
+            self.step(voltage)
+            return
+        total = 0.0
+        state = self._state
+        u = 0.0
+        for duration, voltage in segments:
+            if not duration >= 0.0:
+                raise ValueError(f'segment durations must be >= 0 s, got {duration!r}')
+            u = self._clipped(voltage)
+            total += duration
+            if duration == 0.0:
+                continue
+            a12, a22, b1, b2 = zoh_coefficients(self.gain, self.time_constant, duration)
+            omega = state.omega
+            state.theta += a12 * omega + b1 * u
+            state.omega = a22 * omega + b2 * u
+        if abs(total - self.ts) > 1e-9:
+            raise ValueError(f'segment durations must sum to ts = {self.ts} s, got {total}')
+        state.voltage = u
+        state.steps += 1
+        if state.rng is not None:
+            state.noise = self.noise_std * state.rng.standard_normal()
+
+    def _clipped(self, voltage: float) -> float:
+        u = float(voltage)
+        limit = self.voltage_limit
+        if u > limit:
+            return limit
+        if u < -limit:
+            return -limit
+        if u - u != 0.0:
+            # NaN, or an infinity that an infinite limit let through: either poisons the state.
+            raise ValueError(f'voltage must be finite (or clipped by voltage_limit), got {u!r}')
+        return u
 
     @property
     def time(self) -> float:
@@ -419,6 +473,29 @@ class MotorBank:
             raise ValueError(f'voltages must have {len(steppers)} entries, got {len(voltages)}')
         for stepper, voltage in zip(steppers, voltages):
             stepper(voltage)
+
+    def step_segments(self, durations: Sequence[float],
+                      voltages: Sequence[Sequence[float]]) -> None:
+        """
+        Advance every motor one sample in which the voltages change (see MotorModel's).
+
+        Parameters
+        ----------
+        durations
+            Segment lengths [s], ``>= 0``, summing to ``ts``.
+        voltages
+            For each segment, one voltage per motor [V].
+
+        Raises
+        ------
+        ValueError
+            If the lengths disagree, the durations do not sum to ``ts``, or a voltage is NaN.
+
+        """
+        if len(durations) != len(voltages):
+            raise ValueError(f'{len(durations)} durations for {len(voltages)} voltage sets')
+        for index, motor in enumerate(self.motors):
+            motor.step_segments([(d, v[index]) for d, v in zip(durations, voltages)])
 
     @property
     def joint_positions(self) -> tuple[float, ...]:
