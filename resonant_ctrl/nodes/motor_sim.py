@@ -35,6 +35,7 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.duration import Duration
 from rclpy.node import Node
 from resonant_ctrl.config import motor_bank, start_joint_positions
 from resonant_ctrl.monitoring import (
@@ -262,7 +263,28 @@ class MotorSimNode(Node):
             f'finished: {self.step} steps, sim_time={sim:.3f} s, wall={wall:.3f} s, '
             f'rtf={sim / max(wall, 1e-9):.3f}, stale_commands={self.stale}, '
             f'dropped_commands={self.drops.total()}{extra}')
+        if self.lockstep:
+            self._wait_for_acknowledgements()
         request_stop(self)
+
+    def _wait_for_acknowledgements(self) -> None:
+        """
+        Lockstep: exit only once every reliable subscriber has every state and clock tick.
+
+        A reliable publisher re-sends what a subscriber missed (its receive queue full on a
+        loaded machine: the recorder) only while it exists, and only at its next heartbeat
+        (3 s with Fast DDS's defaults): exiting at once takes the last states with it.
+        Waits ``timeout`` at most.
+        """
+        deadline = time.monotonic() + self.values['timeout']
+        for publisher in (self.state_publisher, self.clock_publisher):
+            remaining = max(0.0, deadline - time.monotonic())
+            if not publisher.wait_for_all_acked(Duration(seconds=remaining)):
+                self.get_logger().warning(
+                    f'not every subscriber of {publisher.topic_name} acknowledged its last '
+                    f'messages within timeout = {self.values["timeout"]:g} s: they may lack '
+                    'them')
+                return
 
     # -- realtime -------------------------------------------------------------------------
 
