@@ -98,9 +98,10 @@ def main(argv: list[str] | None = None) -> int:
                                  ('loop2plus_max_mm', 'loop >= 2 max tip error', 'mm'),
                                  ('other_cores', 'CPU of other processes (noise)', 'cores')):
             floor = median(key, 'all-on') if base is not None and name != 'all-on' else None
+            what = ('every lever on (the defaults)' if name == 'all-on'
+                    else f'{VARIANTS[name][0]} off; floor: all levers on, same run')
             figures.append(figure(f'{name}: {label}', median(key), unit, floor,
-                                  note=f'{VARIANTS[name][0]} off; floor: all levers on, same '
-                                       f'run; median of {args.repeat}'))
+                                  note=f'{what}; median of {args.repeat}'))
     benchlib.print_figures('realtime levers', figures)
     benchlib.write_results('realtime_levers', figures, {
         'seconds': args.seconds, 'repeat': args.repeat,
