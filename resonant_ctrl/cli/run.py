@@ -9,9 +9,12 @@ Example::
 The whole effective configuration is checked before any process starts (unknown keys, values
 out of range, an unreachable path, an unwritable bag folder: exit code 2, nothing started).
 
-After a lockstep run of a planned length the bag is checked: every step's reference, setpoint,
-state and command, and every ``/clock`` tick, once and in order
-(:mod:`resonant_ctrl.analysis.integrity`); a bag that misses any fails the run (exit 1).
+After a realtime run the recorded states are checked against the recorder's clock
+(:meth:`resonant_ctrl.analysis.timing.TimeBase.problem`, also by the analysis): an arm that did
+not keep the wall clock fails the run (exit 1). After a lockstep run of a planned length the
+bag is checked: every step's reference, setpoint, state and command, and every ``/clock``
+tick, once and in order (:mod:`resonant_ctrl.analysis.integrity`); a bag that misses any fails
+the run (exit 1).
 """
 
 from __future__ import annotations
@@ -100,8 +103,22 @@ def run(args: argparse.Namespace) -> int:
         if code == 0:
             code = _check_steps(args.bag, plan.parameters)
     if code == 0 and args.bag is not None and not args.no_analysis:
-        code = _analyse(args.bag, args.report)
+        code = _analyse(args.bag, args.report)  # fails a realtime run off the wall clock
+    elif code == 0 and args.bag is not None and args.mode == 'realtime':
+        code = _check_time_base(args.bag)
     return code
+
+
+def _check_time_base(bag: Path) -> int:
+    """Realtime: fail (1) when the recorded states did not keep the wall clock."""
+    from resonant_ctrl.analysis.table import load_run
+    from resonant_ctrl.analysis.timing import time_base
+    base = time_base(load_run(bag))
+    problem = base.problem() if base is not None else ''
+    if problem:
+        print(f'[run] FAILED: the simulated arm did not keep the wall clock: {problem}')
+        return 1
+    return 0
 
 
 def _report_bag(bag: Path) -> None:
