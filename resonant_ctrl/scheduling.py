@@ -24,6 +24,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 from dataclasses import dataclass, field
+import errno
 import gc
 import os
 import time
@@ -100,7 +101,7 @@ def set_fifo(priority: int) -> tuple[int, int, str]:
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
             done += 1
         except OSError as exc:
-            if exc.errno == 3:  # ESRCH: the thread ended meanwhile
+            if exc.errno == errno.ESRCH:  # the thread ended meanwhile
                 continue
             error = error or (exc.strerror or str(exc))
     return done, len(threads), error

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
 import math
 import os
 import signal
@@ -22,7 +21,8 @@ from rclpy.signals import SignalHandlerOptions
 from resonant_ctrl.config import check_node_arguments
 from resonant_ctrl.monitoring import JOINT_NAMES as _JOINT_NAMES
 from resonant_ctrl.params import ParamSpec, spec_table
-from resonant_ctrl.scheduling import enter_realtime, parse_cpus, RealtimeStatus
+from resonant_ctrl.scheduling import (
+    collect_garbage, enter_realtime, parse_cpus, RealtimeStatus)
 
 #: The 1 kHz streams: reliable, deep enough that a subscriber lagging up to 10 s behind (the
 #: recorder on a loaded machine) loses nothing, and transient-local so that a subscriber whose
@@ -173,26 +173,15 @@ def diagnostics_array(node: Node, name: str, level: bytes, message: str,
     return array
 
 
-def until_shutdown(node: Node, callback: Callable[..., None]) -> Callable[..., None]:
+def until_shutdown(node: Node, callback: Callable[[], None]) -> Callable[[], None]:
     """
-    Wrap a callback so that one racing an external shutdown does not log a traceback.
+    Wrap a timer callback so that one racing an external shutdown does not log a traceback.
 
     :func:`run_node` stops spinning before it shuts the context down, so its nodes' callbacks
     never see an invalid context; a node spun by someone else may (the context shut down
-    while a due timer or a message is handled: "publisher's context is invalid"). Such an
-    error is ignored once the context is no longer ok, and raised otherwise.
+    while a due timer publishes: "publisher's context is invalid"). Such an error is ignored
+    once the context is no longer ok, and raised otherwise.
     """
-    # rclpy passes a TimerInfo to a timer callback that takes an argument: the wrapper takes
-    # one (a subscription's message) only if the callback does.
-    if inspect.signature(callback).parameters:
-        def guarded_message(message: Any) -> None:
-            try:
-                callback(message)
-            except Exception:  # noqa: B902 - re-raised unless the node is shutting down
-                if node.context.ok():
-                    raise
-        return guarded_message
-
     def guarded() -> None:
         try:
             callback()
@@ -200,6 +189,20 @@ def until_shutdown(node: Node, callback: Callable[..., None]) -> Callable[..., N
             if node.context.ok():
                 raise
     return guarded
+
+
+def diagnostics_timer(node: Node, period: float, publish: Callable[[], None]) -> None:
+    """
+    Create the node's /diagnostics timer; each tick first collects the young garbage.
+
+    With ``freeze_gc`` the automatic collector is off (:func:`enter_realtime_scheduling`, which
+    sets ``node.scheduling``): this timer is where it runs instead, outside the 1 kHz
+    callbacks (:func:`resonant_ctrl.scheduling.collect_garbage`).
+    """
+    def tick() -> None:
+        collect_garbage(node.scheduling)
+        publish()
+    node.create_timer(period, until_shutdown(node, tick))
 
 
 class TakenSubscription:

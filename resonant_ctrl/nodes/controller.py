@@ -40,11 +40,10 @@ from resonant_ctrl.controller.setpoints import SetpointBuffer
 from resonant_ctrl.monitoring import (
     DropCounter, Freshness, joint_positions, joint_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, enter_realtime_scheduling,
-    JOINT_NAMES, LATCHED_QOS, ParameterGuard, run_node, stamp_to_ns, stream_qos, TakenSubscription,
-    until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
+    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, ParameterGuard, run_node, stamp_to_ns,
+    stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import CONTROLLER, JOINTS
-from resonant_ctrl.scheduling import collect_garbage
 from resonant_ctrl.timing import LoopStatistics
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -103,19 +102,17 @@ class ControllerNode(Node):
         self.setpoint_reader: TakenSubscription | None = None
         if self.lockstep:
             self.create_subscription(JointState, 'joint_setpoints',
-                                     until_shutdown(self, self._on_setpoint), qos)
+                                     self._on_setpoint, qos)
         else:
             # The setpoints arrive ahead, in bursts: taken when a state needs them, they cost
             # the critical process no wake-up and no callback of their own.
             self.setpoint_reader = TakenSubscription(self, JointState, 'joint_setpoints', qos,
                                                      'setpoint_reader')
-        self.create_subscription(JointState, 'joint_states', until_shutdown(self, self._on_state),
-                                 qos)
+        self.create_subscription(JointState, 'joint_states', self._on_state, qos)
         self.create_subscription(Float64, 'trajectory/omega0',
-                                 until_shutdown(self, self._on_omega0), LATCHED_QOS)
+                                 self._on_omega0, LATCHED_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self.create_timer(self.values['diagnostics_period'],
-                          until_shutdown(self, self._publish_diagnostics))
+        diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
         if not self.lockstep:
             self.create_timer(min(self.values['stale_timeout'] / 4.0, 0.05),
                               until_shutdown(self, self._watchdog))
@@ -367,7 +364,6 @@ class ControllerNode(Node):
     # -- diagnostics ----------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
-        collect_garbage(self.scheduling)
         summary = self.stats.summary_and_reset()
         stale = [name for name, age in (('setpoints', self.setpoint_age),
                                         ('joint states', self.state_age)) if age.stale]

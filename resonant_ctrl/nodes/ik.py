@@ -28,11 +28,10 @@ from resonant_ctrl.kinematics.arm import UnreachableError
 from resonant_ctrl.monitoring import (
     DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, enter_realtime_scheduling,
-    JOINT_NAMES, ParameterGuard, run_node, SAMPLED_QOS, stamp_to_ns, stream_qos, TakenSubscription,
-    until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
+    enter_realtime_scheduling, JOINT_NAMES, ParameterGuard, run_node, SAMPLED_QOS, stamp_to_ns,
+    stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import arm_from, IK
-from resonant_ctrl.scheduling import collect_garbage
 from sensor_msgs.msg import JointState
 
 
@@ -64,15 +63,14 @@ class IkNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
         self.create_subscription(PointStamped, 'tip/reference',
-                                 until_shutdown(self, self._on_reference), qos)
+                                 self._on_reference, qos)
         self.sampler: TakenSubscription | None = None
         if self.values['tip_actual_rate'] > 0.0:
             self.sampler = TakenSubscription(self, JointState, 'joint_states', SAMPLED_QOS,
                                              'state_sampler')
             self.create_timer(1.0 / self.values['tip_actual_rate'],
                               until_shutdown(self, self._sample_state))
-        self.create_timer(self.values['diagnostics_period'],
-                          until_shutdown(self, self._publish_diagnostics))
+        diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
         arm = self.arm
         self.get_logger().info(
             f'arm d1={arm.base_height} l2={arm.upper_arm} l3={arm.forearm} m, elbow '
@@ -154,7 +152,6 @@ class IkNode(Node):
         self.counts['tips'] += 1
 
     def _publish_diagnostics(self) -> None:
-        collect_garbage(self.scheduling)
         dropped = self.drops.total()
         new, self.last_dropped = dropped - self.last_dropped, dropped
         if new:

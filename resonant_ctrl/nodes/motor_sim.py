@@ -42,11 +42,10 @@ from resonant_ctrl.monitoring import (
     DropCounter, Freshness, joint_positions, joint_problem, point_problem, StampGate,
     VALUE_LIMIT)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, enter_realtime_scheduling,
-    JOINT_NAMES, ParameterGuard, request_stop, run_node, set_stamp, stamp_to_ns, STREAM_QOS,
-    stream_qos, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
+    enter_realtime_scheduling, JOINT_NAMES, ParameterGuard, request_stop, run_node, set_stamp,
+    stamp_to_ns, STREAM_QOS, stream_qos, until_shutdown)
 from resonant_ctrl.params import MOTOR_SIM
-from resonant_ctrl.scheduling import collect_garbage
 from resonant_ctrl.sim.wallclock import WallClockPlant
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -111,7 +110,7 @@ class MotorSimNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
         self.create_subscription(JointState, 'motor_commands',
-                                 until_shutdown(self, self._on_command),
+                                 self._on_command,
                                  stream_qos(self.values['mode']))
         self.plant: WallClockPlant | None = None
         self.first_command_ns: int | None = None
@@ -131,8 +130,7 @@ class MotorSimNode(Node):
             if self.command_age is not None:
                 self.create_timer(min(timeout / 4.0, 0.05),
                                   until_shutdown(self, self._command_watchdog))
-        self.create_timer(self.values['diagnostics_period'],
-                          until_shutdown(self, self._publish_diagnostics))
+        diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(
             f'{self.values["mode"]} simulation, ts={self.values["ts"]} s, '
             f'{self.total_steps or "unlimited"} steps, start q={self.motors_positions()}')
@@ -331,7 +329,6 @@ class MotorSimNode(Node):
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        collect_garbage(self.scheduling)
         counts = self.plant.counts if self.plant is not None else None
         late = counts.late_commands if counts is not None else 0
         if self.command_age is not None and self.command_age.stale:

@@ -31,11 +31,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, enter_realtime_scheduling,
-    LATCHED_QOS, ParameterGuard, run_node, SAMPLED_QOS, set_stamp, stamp_to_ns, STREAM_QOS,
-    stream_qos, TakenSubscription, until_shutdown)
+    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
+    enter_realtime_scheduling, LATCHED_QOS, ParameterGuard, run_node, SAMPLED_QOS, set_stamp,
+    stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import ellipse_from, TRAJECTORY
-from resonant_ctrl.scheduling import collect_garbage
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -66,16 +65,14 @@ class TrajectoryNode(Node):
         self.max_catch_up = self.values['lookahead_steps'] + 1000
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        self.create_timer(self.values['diagnostics_period'],
-                          until_shutdown(self, self._publish_diagnostics))
+        diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
         #: Realtime: the stamp of the path's t = 0 (None: waiting for the graph).
         self.start_ns: int | None = None
         self.graph_since: float | None = None
         self.states_seen = False
         self.state_reader: TakenSubscription | None = None
         if self.values['mode'] == 'lockstep':
-            self.create_subscription(Clock, '/clock', until_shutdown(self, self._on_clock),
-                                     STREAM_QOS)
+            self.create_subscription(Clock, '/clock', self._on_clock, STREAM_QOS)
         else:
             ahead = self.values['lookahead_steps'] / self.values['rate']
             if self.values['publish_period'] >= ahead:
@@ -188,7 +185,6 @@ class TrajectoryNode(Node):
             self.next_ns += self.step_ns
 
     def _publish_diagnostics(self) -> None:
-        collect_garbage(self.scheduling)
         level, message = DiagnosticStatus.OK, 'publishing'
         if self.clock_jumps:
             level, message = DiagnosticStatus.WARN, f'{self.clock_jumps} /clock jumps'
