@@ -735,9 +735,14 @@ class TestRealtimeStaleAndRestarts:
         graph.start('controller')
         graph.wait_for_control('control to resume with the restarted controller')
         diagnostics = len(probe.received['/diagnostics'])
-        probe.until(lambda: graph.level('motor_sim: simulation', diagnostics) in (0, 1),
-                    'the simulator to take commands again')
-        assert values_of(probe.status('motor_sim: simulation', diagnostics))['voltages'] != '0 0 0'
+        # One status with the amplifier watchdog cleared (OK or WARN) that applies the
+        # restarted controller's voltages; a single status may carry a zero answer of the
+        # controller (stale setpoints for a moment on a loaded machine), so wait for it.
+        def applying():
+            status = probe.status('motor_sim: simulation', diagnostics)
+            return (status is not None and graph.level('motor_sim: simulation', diagnostics)
+                    in (0, 1) and values_of(status)['voltages'] != '0 0 0')
+        probe.until(applying, 'the simulator to take and apply commands again', timeout=60)
 
 
 def test_controller_warns_not_errs_when_the_joint_states_publisher_leaves():
