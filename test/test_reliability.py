@@ -738,6 +738,7 @@ class TestRealtimeStaleAndRestarts:
         # One status with the amplifier watchdog cleared (OK or WARN) that applies the
         # restarted controller's voltages; a single status may carry a zero answer of the
         # controller (stale setpoints for a moment on a loaded machine), so wait for it.
+
         def applying():
             status = probe.status('motor_sim: simulation', diagnostics)
             return (status is not None and graph.level('motor_sim: simulation', diagnostics)
