@@ -58,6 +58,7 @@ DOMAIN_OFFSETS = {
     'realtime_floor': 0, 'realtime': 1, 'lockstep_floor': 2, 'lockstep': 3,
     'logger_floor': 4, 'logger': 5, 'soak': 6, 'executor': 7, 'controller': 8,
     'namespaces': 9,
+    'introspection': 10,
 }
 
 

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import errno
 import gc
 import os
+import re
+import threading
 import time
 from typing import Sequence
 
@@ -46,6 +48,8 @@ class RealtimeStatus:
     scheduling: str = 'SCHED_OTHER'
     #: Threads that got the policy, of those in the process.
     threads: str = ''
+    #: Nice value of the threads (0: unchanged).
+    nice: int = 0
     memory_locked: bool = False
     #: CPUs the process may run on.
     cpus: tuple[int, ...] = ()
@@ -59,6 +63,7 @@ class RealtimeStatus:
     def summary(self) -> str:
         """Return one line for logs and run headers."""
         parts = [self.scheduling + (f' ({self.threads} threads)' if self.threads else ''),
+                 f'nice {self.nice}' if self.nice else '',
                  'memory locked' if self.memory_locked else 'memory not locked',
                  f'cpus {",".join(map(str, self.cpus))}' if self.cpus else '',
                  f'gc frozen ({self.gc_frozen} objects), automatic gc off'
@@ -80,9 +85,78 @@ def _threads() -> list[int]:
         return [0]
 
 
-def set_fifo(priority: int) -> tuple[int, int, str]:
+def _thread_name(tid: int) -> str:
+    try:
+        with open(f'/proc/self/task/{tid}/comm', encoding='utf-8') as comm:
+            return comm.read().strip()
+    except OSError:
+        return ''
+
+
+#: Which threads :func:`set_fifo` gives the policy: every thread of the process; the loop's
+#: thread (the caller's) and the middleware's receive threads of user data; the loop's only.
+THREAD_SETS = ('all', 'loop', 'main')
+#: Fast DDS's port numbers (RTPS 2.x 9.6.1.1): port = PB + DG domain + offset, offset 0 and 1
+#: the multicast discovery and user ports, 10 + 2 p and 11 + 2 p participant p's unicast ones.
+_PORT_BASE, _DOMAIN_GAIN = 7400, 250
+_RECEIVE = re.compile(r'dds\.(udp|shm)\.(\d+)$')
+
+
+def is_user_data_receiver(name: str, domain_id: int) -> bool:
     """
-    Put every thread of this process on ``SCHED_FIFO`` at ``priority`` (1..99).
+    Return whether a thread named ``name`` receives user data (not discovery) in ``domain_id``.
+
+    Fast DDS names each receive thread after its transport and port (``dds.udp.7661``,
+    ``dds.shm.7661``); discovery (metatraffic) ports have even offsets, user-data ports odd
+    ones, from the domain's base port. The event, asynchronous-send, discovery-server,
+    watchdog and logging threads do not match.
+    """
+    match = _RECEIVE.match(name)
+    if match is None:
+        return False
+    offset = int(match.group(2)) - _PORT_BASE - _DOMAIN_GAIN * domain_id
+    return offset >= 0 and offset % 2 == 1
+
+
+def _domain_id() -> int:
+    try:
+        return int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    except ValueError:
+        return 0
+
+
+def select_threads(which: str) -> list[int]:
+    """
+    Return the native ids of this process's threads in the set ``which`` (:data:`THREAD_SETS`).
+
+    ``loop``: the calling thread (the one that spins the loop's executor) and the receive
+    threads of user data (:func:`is_user_data_receiver`): the two a state crosses on its way
+    into the loop. Discovery, the middleware's event thread and every helper stay on normal
+    scheduling, as ros2_control keeps everything but its update thread there.
+
+    Raises
+    ------
+    ValueError
+        If ``which`` is not one of :data:`THREAD_SETS`.
+
+    """
+    if which not in THREAD_SETS:
+        raise ValueError(f'threads = {which!r} is invalid: must be one of '
+                         f'{", ".join(THREAD_SETS)}')
+    threads = _threads()
+    if which == 'all':
+        return threads
+    own = threading.get_native_id()
+    if which == 'main':
+        return [own]
+    domain = _domain_id()
+    return [tid for tid in threads
+            if tid == own or is_user_data_receiver(_thread_name(tid), domain)]
+
+
+def set_fifo(priority: int, which: str = 'all') -> tuple[int, int, str]:
+    """
+    Put the threads ``which`` of this process (:func:`select_threads`) on ``SCHED_FIFO``.
 
     Returns
     -------
@@ -92,11 +166,11 @@ def set_fifo(priority: int) -> tuple[int, int, str]:
     """
     if not hasattr(os, 'sched_setscheduler'):
         return 0, 1, 'sched_setscheduler is not available on this platform'
-    threads = _threads()
+    total = len(_threads())
     done = 0
     error = ''
     param = os.sched_param(priority)
-    for tid in threads:
+    for tid in select_threads(which):
         try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
             done += 1
@@ -104,7 +178,18 @@ def set_fifo(priority: int) -> tuple[int, int, str]:
             if exc.errno == errno.ESRCH:  # the thread ended meanwhile
                 continue
             error = error or (exc.strerror or str(exc))
-    return done, len(threads), error
+    return done, total, error
+
+
+def set_nice(nice: int) -> str:
+    """Give every thread of this process the nice value ``nice``; return '' or the refusal."""
+    for tid in _threads():
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except OSError as exc:
+            if exc.errno != errno.ESRCH:
+                return exc.strerror or str(exc)
+    return ''
 
 
 def lock_memory() -> str:
@@ -120,14 +205,15 @@ def lock_memory() -> str:
 
 
 def enter_realtime(priority: int, lock: bool = True, cpus: Sequence[int] = (),
-                   freeze_gc: bool = True) -> RealtimeStatus:
+                   freeze_gc: bool = True, threads: str = 'all', nice: int = 0) -> RealtimeStatus:
     """
     Apply real-time scheduling to this process; what the OS refuses is reported, not raised.
 
     Parameters
     ----------
     priority
-        ``SCHED_FIFO`` priority 1..99 of every thread; 0 leaves the scheduling alone.
+        ``SCHED_FIFO`` priority 1..99 of the threads ``threads``; 0 leaves the scheduling
+        alone.
     lock
         Lock the memory (``mlockall(MCL_CURRENT | MCL_FUTURE)``).
     cpus
@@ -135,6 +221,11 @@ def enter_realtime(priority: int, lock: bool = True, cpus: Sequence[int] = (),
     freeze_gc
         Freeze what exists (``gc.freeze``) and switch the automatic collection off; the
         caller then runs :func:`collect_garbage` outside its critical path.
+    threads
+        Which threads get the priority (:func:`select_threads`).
+    nice
+        The nice value of every thread (those on ``SCHED_FIFO`` too, where it has no effect):
+        below 0 a larger share of the CPU against other normal processes; 0 leaves it alone.
 
     Returns
     -------
@@ -143,8 +234,14 @@ def enter_realtime(priority: int, lock: bool = True, cpus: Sequence[int] = (),
 
     """
     status = RealtimeStatus()
+    if nice:
+        error = set_nice(nice)
+        status.nice = 0 if error else nice
+        if error:
+            status.refused.append(f'nice {nice} refused ({error}): needs CAP_SYS_NICE or an '
+                                  'RLIMIT_NICE limit')
     if priority:
-        done, total, error = set_fifo(priority)
+        done, total, error = set_fifo(priority, threads)
         if done:
             status.scheduling = f'SCHED_FIFO {priority}'
             status.threads = f'{done} of {total}'

@@ -233,7 +233,15 @@ class ControllerBank:
         is ``(1 + a1)`` times the unprotected jump. The 1 kHz path pays nothing for this: the
         first update is an instance attribute that removes itself.
         """
-        new = ControllerBank(settings)
+        return self.handover(ControllerBank(settings), bumpless)
+
+    def handover(self, new: ControllerBank, bumpless: bool = True) -> ControllerBank:
+        """
+        Return ``new`` (a fresh bank) continuing from this one's state, as :meth:`retuned`.
+
+        The design (the costly part) is ``new``'s; this is the state transfer alone, cheap
+        enough for the cycle boundary of a loop running on another thread.
+        """
         for old, fresh in zip(self.controllers, new.controllers):
             if old.discrete.structure == fresh.discrete.structure == 'parallel':
                 fresh.load_state(old.state())

@@ -6,6 +6,8 @@ import math
 import os
 import signal
 import sys
+import threading
+import traceback
 from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -235,6 +237,7 @@ class TakenSubscription:
                            enable_rosout=False, start_parameter_services=False)
         self.subscription = self.helper.create_subscription(
             msg_type, node.resolve_topic_name(topic), lambda _: None, qos)
+        self._wait_set: Any = None
 
     def take(self) -> Any:
         """Return the oldest message not taken yet, or None."""
@@ -243,9 +246,91 @@ class TakenSubscription:
             taken = handle.take_message(self.msg_type, False)
         return None if taken is None else taken[0]
 
+    def take_received(self) -> tuple[Any, int] | None:
+        """Return the oldest message not taken yet and when it arrived [ns, system clock]."""
+        handle = self.subscription.handle
+        with handle:
+            taken = handle.take_message(self.msg_type, False)
+        return None if taken is None else (taken[0], taken[1]['received_timestamp'])
+
+    def wait(self, timeout_s: float) -> None:
+        """Block (the GIL released) until a message is there or ``timeout_s`` has passed."""
+        handle = self.subscription.handle
+        if self._wait_set is None:
+            self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.helper.context.handle)
+        wait_set = self._wait_set
+        with self.helper.context.handle, handle:
+            wait_set.clear_entities()
+            wait_set.add_subscription(handle)
+            wait_set.wait(int(timeout_s * 1e9))
+
     def destroy(self) -> None:
         """Destroy the helper node and its subscription."""
         self.helper.destroy_node()
+
+
+#: The GIL switch interval of a process with a realtime loop thread [s].
+LOOP_SWITCH_INTERVAL = 0.0002
+
+
+class LoopThread:
+    """
+    The 1 kHz path of a realtime node on a thread of its own, apart from the executor.
+
+    As ros2_control's controller_manager runs read-update-write on its own thread: the
+    executor (main) thread keeps the parameter services, the diagnostics and everything a ROS
+    tool may call, at normal scheduling, and never delays a cycle; the loop thread gets the
+    node's real-time scheduling (:func:`enter_realtime_scheduling`, from that thread, so that
+    ``rt_threads: loop`` means this thread and the middleware's receive threads of user data).
+    ``cycle`` is called over and over until :meth:`stop`; it waits for its own input (a
+    subscription, a deadline). An exception in it is logged and ends the process (exit 1):
+    a loop that stopped must not look like one that runs.
+    """
+
+    def __init__(self, node: Node, values: dict[str, Any], cycle: Callable[[], None],
+                 name: str = 'rt_loop') -> None:
+        """Prepare the thread; :meth:`start` starts it."""
+        self.node = node
+        self.values = values
+        self.cycle = cycle
+        self.scheduling = RealtimeStatus()
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self.thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> RealtimeStatus:
+        """Start the loop; return the scheduling it got, once it has it."""
+        # The loop thread waits for the GIL at most this long when the executor's thread
+        # holds it (a design, a parameter service): CPython's default is 5 ms.
+        sys.setswitchinterval(LOOP_SWITCH_INTERVAL)
+        self.thread.start()
+        self._ready.wait()
+        return self.scheduling
+
+    @property
+    def stopping(self) -> bool:
+        """Return whether :meth:`stop` was called."""
+        return self._stop.is_set()
+
+    def _run(self) -> None:
+        try:
+            self.scheduling = enter_realtime_scheduling(self.node, self.values)
+        finally:
+            self._ready.set()
+        try:
+            while not self._stop.is_set() and self.node.context.ok():
+                self.cycle()
+        except Exception:  # noqa: B902 - reported, and the process ends
+            if self.node.context.ok() and not self._stop.is_set():
+                self.node.get_logger().fatal(
+                    f'the realtime loop failed: {traceback.format_exc()}')
+                request_stop(self.node, 1)
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Ask the loop to stop after its cycle and wait for it."""
+        self._stop.set()
+        if self.thread.is_alive() and self.thread is not threading.current_thread():
+            self.thread.join(timeout)
 
 
 class _Stop:
@@ -277,7 +362,8 @@ def enter_realtime_scheduling(node: Node, values: dict[str, Any]) -> RealtimeSta
     if values['mode'] != 'realtime':
         return RealtimeStatus()
     status = enter_realtime(values['rt_priority'], values['lock_memory'],
-                            parse_cpus(values['cpus']), values['freeze_gc'])
+                            parse_cpus(values['cpus']), values['freeze_gc'],
+                            values['rt_threads'], values['nice'])
     logger = node.get_logger()
     logger.info(format_scheduling(status.summary()))
     for refusal in status.refused:

@@ -40,6 +40,7 @@ The pairing by stamp (lockstep) and the stale-input watch (realtime) are
 from __future__ import annotations
 
 import math
+import threading
 import time
 from typing import Any
 
@@ -53,8 +54,9 @@ from resonant_ctrl.controller.loop import (
 from resonant_ctrl.monitoring import DropCounter, joint_positions, joint_problem, StampGate
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, ParameterGuard, rclpy_qos, run_node,
-    set_stamp, stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
+    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, rclpy_qos,
+    run_node,
+    set_stamp, stamp_to_ns, stream_qos, TakenSubscription)
 from resonant_ctrl.params import command_indices, CONTROLLER, JOINTS
 from resonant_ctrl.timing import LoopStatistics
 from sensor_msgs.msg import JointState
@@ -80,6 +82,9 @@ class ControllerNode(Node):
         # node for the 0.4 s of the import.
         import scipy.optimize  # noqa: F401
         self.topic_omega0 = math.nan
+        #: Held by the realtime loop around each update and by whatever replaces or resets the
+        #: bank from the executor's thread.
+        self.bank_lock = threading.Lock()
         self.bank: ControllerBank | None = None
         omega0 = self._omega0(self.values)
         if math.isfinite(omega0):
@@ -132,24 +137,32 @@ class ControllerNode(Node):
                                                  DIAGNOSTICS_QOS)
         qos = stream_qos(self.values['mode'])
         self.setpoint_reader: TakenSubscription | None = None
+        self.state_reader: TakenSubscription | None = None
+        state_qos = rclpy_qos(qos_data.input_profile(mode, input_qos))
         if self.lockstep:
             self.create_subscription(JointState, 'joint_setpoints',
                                      self._on_setpoint, qos)
+            self.create_subscription(JointState, 'joint_states', self._on_state, state_qos)
         else:
             # The setpoints arrive ahead, in bursts: taken when a state needs them, they cost
-            # the critical process no wake-up and no callback of their own.
+            # the critical process no wake-up and no callback of their own. The states wake
+            # the loop thread (LoopThread), which the executor never delays.
             self.setpoint_reader = TakenSubscription(self, JointState, 'joint_setpoints', qos,
                                                      'setpoint_reader')
-        self.create_subscription(JointState, 'joint_states', self._on_state,
-                                 rclpy_qos(qos_data.input_profile(mode, input_qos)))
+            self.state_reader = TakenSubscription(self, JointState, 'joint_states', state_qos,
+                                                  'state_reader')
         self.create_subscription(Float64, 'trajectory/omega0',
                                  self._on_omega0, LATCHED_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
-        if not self.lockstep:
-            self.create_timer(min(self.values['stale_timeout'] / 4.0, 0.05),
-                              until_shutdown(self, self._watchdog))
-        self.scheduling = enter_realtime_scheduling(self, self.values)
+        self.loop: LoopThread | None = None
+        if self.lockstep:
+            self.scheduling = enter_realtime_scheduling(self, self.values)
+        else:
+            self.watch_period = min(self.values['stale_timeout'] / 4.0, 0.05)
+            self.next_watch = time.monotonic() + self.watch_period
+            self.loop = LoopThread(self, self.values, self._realtime_cycle)
+            self.scheduling = self.loop.start()
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -167,13 +180,14 @@ class ControllerNode(Node):
         if self.bank is not None and settings == self.bank.settings:
             return
         # Raises ValueError with the reason, which rejects the change and keeps the old design.
-        self.bank = (self.bank.retuned(settings) if self.bank is not None
-                     else ControllerBank(settings))
-        after = ('' if self.last_stamp is None
-                 else f' after the cycle stamped {self.last_stamp} ns')
+        # The design runs here (the executor's thread); the realtime loop runs on meanwhile and
+        # takes the new bank at a cycle boundary.
+        fresh = ControllerBank(settings)
+        with self.bank_lock:
+            self.bank = self.bank.handover(fresh) if self.bank is not None else fresh
+            after = ('' if self.last_stamp is None
+                     else f' after the cycle stamped {self.last_stamp} ns')
         self._log_design(f're-designed{after}')
-        if self.watch is not None:
-            self.watch.resume()  # the node was busy designing, not the inputs
         if self.pairing is not None:
             for cycle in self.pairing.release():  # the cycles kept until the first design
                 self._answer(*cycle)
@@ -205,7 +219,8 @@ class ControllerNode(Node):
         if self.bank is None:
             response.success, response.message = False, 'no design yet (omega0 unknown)'
             return response
-        self.bank.reset()
+        with self.bank_lock:
+            self.bank.reset()
         response.success, response.message = True, 'controller states reset'
         return response
 
@@ -283,18 +298,33 @@ class ControllerNode(Node):
         elif reply.action == ZERO_VOLTS:
             self._publish_zero(stamp)
 
+    def _realtime_cycle(self) -> None:
+        """The loop thread: answer every state that has arrived, watch the inputs."""
+        reader = self.state_reader
+        assert reader is not None
+        reader.wait(max(0.0, self.next_watch - time.monotonic()))
+        msg = reader.take()
+        while msg is not None:
+            self._on_state(msg)
+            msg = reader.take()
+        if time.monotonic() >= self.next_watch:
+            self.next_watch = time.monotonic() + self.watch_period
+            self._watchdog()
+
     def _answer(self, stamp: int, setpoint: tuple[float, float, float],
                 state: tuple[float, float, float],
                 velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        bank = self.bank
-        if bank is None:
+        if self.bank is None:
             return  # realtime without ω0 yet: the simulator holds zero volts meanwhile
         start = time.perf_counter_ns()
-        voltages = bank.update(setpoint, state, velocity)
+        with self.bank_lock:
+            voltages = self.bank.update(setpoint, state, velocity)
         if not math.isfinite(voltages[0] + voltages[1] + voltages[2]):
             voltages = self._nonfinite_output(voltages)
         self._publish(stamp, voltages)
-        self.stats.record(stamp, start, time.perf_counter_ns())
+        end = time.perf_counter_ns()
+        with self.bank_lock:
+            self.stats.record(stamp, start, end)
 
     def _publish(self, stamp: int, voltages: list[float]) -> None:
         """Publish the voltages answering the state stamped ``stamp`` on every output."""
@@ -313,7 +343,8 @@ class ControllerNode(Node):
     def _nonfinite_output(self, voltages: list[float]) -> list[float]:
         self.nonfinite_outputs += 1
         assert self.bank is not None
-        self.bank.reset()
+        with self.bank_lock:
+            self.bank.reset()
         self.get_logger().error(f'non-finite controller output {list(voltages)}: controller '
                                 'states reset, zero volts published', throttle_duration_sec=1.0)
         return _ZERO
@@ -340,7 +371,8 @@ class ControllerNode(Node):
             self.get_logger().info(text)
         else:
             if event.zero_volts and self.bank is not None:
-                self.bank.reset()  # the states no longer match the plant: restart from zero
+                with self.bank_lock:  # the states no longer match the plant: restart from zero
+                    self.bank.reset()
             if event.what == JOINT_STATES and not self.count_publishers(
                     self.resolve_topic_name('joint_states')):
                 # Their source left the graph (a simulator that has run its steps, under
@@ -354,7 +386,8 @@ class ControllerNode(Node):
     # -- diagnostics ----------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
-        summary = self.stats.summary_and_reset()
+        with self.bank_lock:  # the loop thread records into the statistics
+            summary = self.stats.summary_and_reset()
         stale = self.watch.problem() if self.watch is not None else ''
         if stale:
             level, message = DiagnosticStatus.ERROR, stale
@@ -380,10 +413,13 @@ class ControllerNode(Node):
                                                    values))
 
     def destroy_node(self) -> None:
-        """Destroy the setpoint reader, then this node."""
-        if self.setpoint_reader is not None:
-            self.setpoint_reader.destroy()
-            self.setpoint_reader = None
+        """Stop the loop thread, destroy the readers, then this node."""
+        if self.loop is not None:
+            self.loop.stop()
+        for reader in (self.setpoint_reader, self.state_reader):
+            if reader is not None:
+                reader.destroy()
+        self.setpoint_reader = self.state_reader = None
         super().destroy_node()
 
 

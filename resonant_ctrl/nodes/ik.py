@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections import deque
 import math
+import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -45,7 +46,8 @@ from resonant_ctrl.monitoring import (
     DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, ParameterGuard, run_node, SAMPLED_QOS,
+    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, run_node,
+    SAMPLED_QOS,
     stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import arm_from, IK, trajectory_from
 from sensor_msgs.msg import JointState
@@ -90,11 +92,13 @@ class IkNode(Node):
         self._publish_description(self.values)
         self.trail: deque[tuple[float, float, float]] = deque(maxlen=1)
         self._set_ellipse(self.values)
+        self.lockstep = self.values['mode'] == 'lockstep'
+        #: Realtime: what the loop thread runs besides the references, (period [s], task).
+        self.periodic: list[tuple[float, Any]] = []
         self.marker_publisher = None
         if self.values['marker_period'] > 0.0:
             self.marker_publisher = self.create_publisher(MarkerArray, 'markers', LATCHED_QOS)
-            self.create_timer(self.values['marker_period'],
-                              until_shutdown(self, self._publish_markers))
+            self._every(self.values['marker_period'], self._publish_markers)
         qos = stream_qos(self.values['mode'])
         self.setpoint_publisher = self.create_publisher(JointState, 'joint_setpoints', qos)
         self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', qos)
@@ -105,20 +109,56 @@ class IkNode(Node):
         self.error_publisher = self.create_publisher(Vector3Stamped, 'tip/error', qos)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        self.create_subscription(PointStamped, 'tip/reference',
-                                 self._on_reference, qos)
+        self.reference_reader: TakenSubscription | None = None
+        if self.lockstep:
+            self.create_subscription(PointStamped, 'tip/reference',
+                                     self._on_reference, qos)
+        else:
+            # The references come ahead in bursts: the loop thread wakes once per burst and
+            # takes them all, instead of one executor event per reference.
+            self.reference_reader = TakenSubscription(self, PointStamped, 'tip/reference', qos,
+                                                      'reference_reader')
         self.sampler: TakenSubscription | None = None
         if self.values['tip_actual_rate'] > 0.0:
             self.sampler = TakenSubscription(self, JointState, 'joint_states', SAMPLED_QOS,
                                              'state_sampler')
-            self.create_timer(1.0 / self.values['tip_actual_rate'],
-                              until_shutdown(self, self._sample_state))
+            self._every(1.0 / self.values['tip_actual_rate'], self._sample_state)
         diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
         arm = self.arm
         self.get_logger().info(
             f'arm d1={arm.base_height} l2={arm.upper_arm} l3={arm.forearm} m, elbow '
             f'{self.values["arm.elbow"]}: reach {arm.reach_min:g} to {arm.reach_max:g} m')
-        self.scheduling = enter_realtime_scheduling(self, self.values)
+        self.loop: LoopThread | None = None
+        if self.lockstep:
+            self.scheduling = enter_realtime_scheduling(self, self.values)
+        else:
+            now = time.monotonic()
+            self.due = [now + period for period, _ in self.periodic]
+            self.loop = LoopThread(self, self.values, self._realtime_cycle)
+            self.scheduling = self.loop.start()
+
+    def _every(self, period: float, task: Any) -> None:
+        """Run ``task`` every ``period``: an executor timer (lockstep) or the loop thread's."""
+        if self.values['mode'] == 'lockstep':
+            self.create_timer(period, until_shutdown(self, task))
+        else:
+            self.periodic.append((period, task))
+
+    def _realtime_cycle(self) -> None:
+        """The loop thread: every reference that has arrived, then the periodic tasks due."""
+        reader = self.reference_reader
+        assert reader is not None
+        due = self.due
+        reader.wait(max(0.0, min(due, default=time.monotonic() + 0.05) - time.monotonic()))
+        msg = reader.take()
+        while msg is not None:
+            self._on_reference(msg)
+            msg = reader.take()
+        now = time.monotonic()
+        for index, (period, task) in enumerate(self.periodic):
+            if now >= due[index]:
+                due[index] = max(due[index] + period, now)
+                task()
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -282,10 +322,13 @@ class IkNode(Node):
         self.diagnostics.publish(diagnostics_array(self, 'kinematics', level, message, values))
 
     def destroy_node(self) -> None:
-        """Destroy the sampling helper node, then this one."""
-        if self.sampler is not None:
-            self.sampler.destroy()
-            self.sampler = None
+        """Stop the loop thread, destroy the readers, then this node."""
+        if self.loop is not None:
+            self.loop.stop()
+        for reader in (self.sampler, self.reference_reader):
+            if reader is not None:
+                reader.destroy()
+        self.sampler = self.reference_reader = None
         super().destroy_node()
 
 

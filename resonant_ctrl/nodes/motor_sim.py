@@ -49,8 +49,8 @@ from resonant_ctrl.monitoring import (
     command_problem, command_voltages, DropCounter, Freshness, StampGate)
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, JOINT_NAMES, ParameterGuard, request_stop, run_node, set_stamp,
-    stamp_to_ns, STREAM_QOS, stream_qos, until_shutdown)
+    enter_realtime_scheduling, JOINT_NAMES, LoopThread, ParameterGuard, request_stop, run_node,
+    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import MOTOR_SIM
 from resonant_ctrl.sim.wallclock import WallClockPlant
 from resonant_ctrl.status import format_finished, format_progress
@@ -60,9 +60,6 @@ from sensor_msgs.msg import JointState
 EXIT_TIMEOUT = 3
 #: Realtime: how long after its grid instant a tick is due [ns].
 _TICK_OFFSET_NS = 20_000
-#: Realtime: a tick that comes at most this early sleeps until its instant [ns] (the
-#: timer's phase drifting against the system clock), instead of publishing a period late.
-_EARLY_TICK_NS = 300_000
 
 
 class MotorSimNode(Node):
@@ -103,33 +100,36 @@ class MotorSimNode(Node):
                                                         stream_qos(self.values['mode']))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, 'motor_commands',
-                                 self._on_command,
-                                 stream_qos(self.values['mode']))
         self.plant: WallClockPlant | None = None
         self.first_command_ns: int | None = None
         self.wall_start = time.monotonic()
         self.last_progress = self.wall_start
+        self.loop: LoopThread | None = None
+        self.command_reader: TakenSubscription | None = None
         if self.lockstep:
+            self.create_subscription(JointState, 'motor_commands', self._on_command,
+                                     stream_qos(self.values['mode']))
             self.clock_publisher = self.create_publisher(Clock, '/clock', STREAM_QOS)
             self.started = False
             self.waiting_since = time.monotonic()
             self.create_timer(0.02, until_shutdown(self, self._lockstep_watchdog))
         else:
-            # Start the 1 kHz timer just after a grid instant, so that each tick publishes its
-            # state right after the instant it describes (rcl timers keep their phase).
-            now = time.time_ns()
-            time.sleep(((now // self.ts_ns + 1) * self.ts_ns + _TICK_OFFSET_NS - now) * 1e-9)
-            self.create_timer(self.values['ts'], until_shutdown(self, self._realtime_tick))
-            if self.command_age is not None:
-                self.create_timer(min(timeout / 4.0, 0.05),
-                                  until_shutdown(self, self._command_watchdog))
+            # The loop thread takes the commands at each tick with their arrival times: the
+            # amplifier's semantics (each applied from its arrival) without a wake-up of its own.
+            self.command_reader = TakenSubscription(
+                self, JointState, 'motor_commands', stream_qos(self.values['mode']),
+                'command_reader')
+            self.next_tick_ns = 0
         diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(
             f'{self.values["mode"]} simulation ({self.values["dynamics"]} dynamics), '
             f'ts={self.values["ts"]} s, '
             f'{self.total_steps or "unlimited"} steps, start q={self.motors_positions()}')
-        self.scheduling = enter_realtime_scheduling(self, self.values)
+        if self.lockstep:
+            self.scheduling = enter_realtime_scheduling(self, self.values)
+        else:
+            self.loop = LoopThread(self, self.values, self._realtime_cycle)
+            self.scheduling = self.loop.start()
 
     def motors_positions(self) -> list[float]:
         """Return the measured joint angles [rad]."""
@@ -206,14 +206,13 @@ class MotorSimNode(Node):
             f'dropped motor command ({reason}){": " + what if what else ""}; '
             f'{self.drops.total()} so far', throttle_duration_sec=1.0)
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: JointState, arrival: int = 0) -> None:
         effort = command_voltages(msg.name, msg.effort)
         if effort is None:
             self._drop(command_problem(msg.name, msg.effort))
             return
         stamp = stamp_to_ns(msg.header.stamp)
         if not self.lockstep:
-            arrival = time.time_ns()
             problem = self.gate.check(stamp)
             if problem:
                 self._drop(problem, f'stamp {stamp} ns')
@@ -254,12 +253,15 @@ class MotorSimNode(Node):
             counts = self.plant.counts
             extra = (f', late_commands={counts.late_commands}, held_periods='
                      f'{counts.held_periods}, skipped_samples={counts.skipped}, '
-                     f'max_lag={counts.max_lag_ns * 1e-6:.3f} ms')
+                     f'max_lag={counts.max_lag_ns * 1e-6:.3f} ms, '
+                     f'max_command_gap={counts.max_command_gap_ns * 1e-6:.3f} ms')
         self.get_logger().info(format_finished(
             self.step, sim, f'wall={wall:.3f} s, rtf={sim / max(wall, 1e-9):.3f}, '
             f'stale_commands={self.stale}, dropped_commands={self.drops.total()}{extra}'))
         if self.lockstep:
             self._wait_for_acknowledgements()
+        elif self.loop is not None:
+            self.loop.stop()  # from the loop thread itself: it ends after this cycle
         request_stop(self)
 
     def _wait_for_acknowledgements(self) -> None:
@@ -286,6 +288,29 @@ class MotorSimNode(Node):
 
     # -- realtime -------------------------------------------------------------------------
 
+    def _realtime_cycle(self) -> None:
+        """One period of the loop thread: sleep to the tick, take the commands, step, publish."""
+        ts_ns = self.ts_ns
+        now = time.time_ns()
+        if self.next_tick_ns == 0:
+            # Just after a grid instant, so that each tick publishes its state right after the
+            # instant it describes.
+            self.next_tick_ns = (now // ts_ns + 1) * ts_ns + _TICK_OFFSET_NS
+        if self.next_tick_ns > now:
+            time.sleep((self.next_tick_ns - now) * 1e-9)
+        # The next tick: the next grid instant (a late tick skips the ones it missed).
+        self.next_tick_ns = max(self.next_tick_ns + ts_ns,
+                                (time.time_ns() // ts_ns + 1) * ts_ns + _TICK_OFFSET_NS)
+        reader = self.command_reader
+        assert reader is not None
+        taken = reader.take_received()
+        while taken is not None:
+            self._on_command(taken[0], taken[1])
+            taken = reader.take_received()
+        if self.command_age is not None:
+            self._command_watchdog()
+        self._realtime_tick()
+
     def _realtime_tick(self) -> None:
         now = time.time_ns()
         plant = self.plant
@@ -300,12 +325,7 @@ class MotorSimNode(Node):
             self.plant = plant = WallClockPlant(self.motors, now)
             self.wall_start = self.last_progress = time.monotonic()
         elif not plant.advance(now):
-            wait = plant.now_ns + self.ts_ns - now
-            if wait > _EARLY_TICK_NS:
-                return  # an extra tick
-            time.sleep(wait * 1e-9)
-            if not plant.advance(time.time_ns()):
-                return
+            return  # no grid instant has passed since the last tick
         if self.first_command_ns is not None:
             self.step = (plant.now_ns - self.first_command_ns) // self.ts_ns
             if self.total_steps and self.step >= self.total_steps:
@@ -328,6 +348,15 @@ class MotorSimNode(Node):
                 f'{age.age():.3f} s (command_timeout {age.timeout:g} s): zero volts applied')
             self._publish_diagnostics()
 
+    def destroy_node(self) -> None:
+        """Stop the loop thread, then destroy the command reader and this node."""
+        if self.loop is not None:
+            self.loop.stop()
+        if self.command_reader is not None:
+            self.command_reader.destroy()
+            self.command_reader = None
+        super().destroy_node()
+
     def _publish_diagnostics(self) -> None:
         plant = self.plant
         counts = plant.counts if plant is not None else None
@@ -346,6 +375,7 @@ class MotorSimNode(Node):
             values.update({
                 'held_periods': counts.held_periods, 'skipped_samples': counts.skipped,
                 'max_lag_s': counts.max_lag_ns * 1e-9,
+                'max_command_gap_s': counts.max_command_gap_ns * 1e-9,
                 'sim_wall_ratio': plant.sim_time / wall if wall > 0 else 1.0})
         values.update(self.scheduling.values())
         values.update(self.drops.values())

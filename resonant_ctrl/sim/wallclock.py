@@ -37,6 +37,8 @@ class PlantCounts:
     held_periods: int = 0
     #: Largest delay of an advance behind the first grid instant it covers [ns].
     max_lag_ns: int = 0
+    #: Longest interval between two commands arriving, from the first command on [ns].
+    max_command_gap_ns: int = 0
 
 
 class WallClockPlant:
@@ -75,6 +77,7 @@ class WallClockPlant:
         self.published_ns: int | None = None
         self._answered = True
         self._commanded = False
+        self._last_arrival_ns: int | None = None
         self.counts = PlantCounts()
 
     def due_ns(self, wall_ns: int) -> int:
@@ -88,6 +91,11 @@ class WallClockPlant:
 
         ``answers_ns`` is the stamp of the state the command answers, for the late count.
         """
+        if self._last_arrival_ns is not None:
+            gap = arrival_ns - self._last_arrival_ns
+            if gap > self.counts.max_command_gap_ns:
+                self.counts.max_command_gap_ns = gap
+        self._last_arrival_ns = arrival_ns
         self._pending.append((arrival_ns, tuple(voltages)))
         self._commanded = True
         if answers_ns is not None and answers_ns == self.published_ns and not self._answered:
@@ -152,8 +160,9 @@ class WallClockPlant:
         self._answered = False
 
     def hold(self, voltages: Sequence[float], wall_ns: int) -> None:
-        """Apply ``voltages`` from ``wall_ns`` (a watchdog's zero volts, say)."""
-        self.command(voltages, wall_ns)
+        """Apply ``voltages`` from ``wall_ns`` (a watchdog's zero volts: not a command)."""
+        self._pending.append((wall_ns, tuple(voltages)))
+        self._commanded = True
 
     @property
     def sim_time(self) -> float:

@@ -1,0 +1,212 @@
+"""
+A realtime run with the ROS tools' load beside it: does the loop hold while people look?
+
+    .venv/bin/python bench/introspection.py [--loops 4] [--repeat 3] [--tools hz,params,churn,echo]
+        [--variant NAME ...] [--keep DIR]
+
+Each run is ``resonant-ctrl run --mode realtime --loops N --bag DIR`` as a user types it. Once
+the loop is closed (motor_sim's "the loop is closed") the probes of ``test/support/probes.py``
+start, each a separate process at normal priority with the environment of a user's shell
+(none of a variant's settings): ``hz`` deserialises every ``/joint_states`` (``ros2 topic
+hz``), ``params`` is a new participant every 2 s calling get, list, describe and set on
+``/controller`` (``ros2 param ...``), ``churn`` a participant joining and leaving every second,
+``echo`` reads ``/diagnostics``. Per run: its exit code and its own check, the realtime Table 1
+(loop >= 2 max tip error), the longest gap between two ``/motor_commands`` arriving at the
+simulator, the stale events in the logs, each service call's answer time. ``--variant`` runs
+the same with a lever changed (:data:`VARIANTS`), round-robin with the others.
+Writes ``results/introspection.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any
+
+import benchlib
+from benchlib import figure
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBES = str(ROOT / 'test' / 'support' / 'probes.py')
+RESONANT_CTRL = str(Path(sys.executable).parent / 'resonant-ctrl')
+#: The paper's loop >= 2 figure [mm]: every loop >= 2 of every run must stay below it.
+PAPER_LOOP2_MM = 0.013606
+#: The longest admissible gap between two commands at the simulator [s].
+GAP_TARGET_S = 0.005
+#: Every service call must answer within this [s].
+ANSWER_TARGET_S = 1.0
+
+#: name: (what it changes, environment of the run, -p overrides of the run).
+VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
+    'default': ('the defaults', {}, []),
+    'udp-only': ('FASTDDS_BUILTIN_TRANSPORTS=UDPv4 for the graph (not for the tools)',
+                 {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}, []),
+    'shm-only': ('FASTDDS_BUILTIN_TRANSPORTS=SHM for the graph', {
+        'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'}, []),
+    'loop-threads': ('rt_threads loop in every node: FIFO for the loop thread and the user-data '
+                     'receive threads only', {},
+                     [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
+                      for a in ('-p', f'{node}:rt_threads:=loop')]),
+    'loop-threads-critical': ('rt_threads loop in controller and motor_sim; normal scheduling '
+                              'for trajectory and ik', {},
+                              [a for node in ('controller', 'motor_sim')
+                               for a in ('-p', f'{node}:rt_threads:=loop')]
+                              + [a for node in ('trajectory', 'ik')
+                                 for a in ('-p', f'{node}:rt_priority:=0')]),
+    'tiered': ('rt_threads loop in controller and motor_sim; trajectory and ik on normal '
+               'scheduling at nice -10', {},
+               [a for node in ('controller', 'motor_sim')
+                for a in ('-p', f'{node}:rt_threads:=loop')]
+               + [a for node in ('trajectory', 'ik')
+                  for a in ('-p', f'{node}:rt_priority:=0', '-p', f'{node}:nice:=-10')]),
+    'no-fifo': ('normal scheduling in every node (rt_priority 0)', {},
+                [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
+                 for a in ('-p', f'{node}:rt_priority:=0')]),
+}
+
+_STALE = re.compile(r'setpoints stale|joint states stale|no valid \S*motor_commands')
+_GAP = re.compile(r'max_command_gap=([0-9.]+) ms')
+_LAG = re.compile(r'max_lag=([0-9.]+) ms')
+
+
+def _probe(kind: str, out: Path, domain: int, log: Path, extra: list[str]) -> subprocess.Popen:
+    env = benchlib.ros_env(domain)
+    return subprocess.Popen([sys.executable, PROBES, kind, '--out', str(out), *extra],
+                            stdout=open(log, 'w'), stderr=subprocess.STDOUT, env=env,
+                            start_new_session=True)
+
+
+def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
+            index: int) -> dict[str, Any]:
+    """Run one realtime graph with the probes beside it; return its figures."""
+    _, extra_env, overrides = VARIANTS[variant]
+    name = f'{variant}_{index}'
+    bag = work / name
+    env = benchlib.ros_env(domain, **extra_env)
+    log_path = work / f'{name}.log'
+    command = [RESONANT_CTRL, 'run', '--mode', 'realtime', '--loops', str(loops),
+               '--bag', str(bag), '--domain-id', str(domain), *overrides]
+    started = time.monotonic()
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+                           text=True, start_new_session=True)
+    lines: list[str] = []
+    probes: dict[str, subprocess.Popen] = {}
+    assert run.stdout is not None
+    for line in run.stdout:
+        lines.append(line)
+        if not probes and 'the loop is closed' in line:
+            for kind in tools:
+                args = {'params': ['--period', '2.0'], 'churn': ['--period', '1.0']}.get(kind, [])
+                probes[kind] = _probe(kind, work / f'{name}_{kind}.json', domain,
+                                      work / f'{name}_{kind}.log', args)
+    code = run.wait()
+    wall = time.monotonic() - started
+    log_path.write_text(''.join(lines), encoding='utf-8')
+    for process in probes.values():
+        try:
+            os.killpg(process.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+    results: dict[str, Any] = {}
+    for kind, process in probes.items():
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+        path = work / f'{name}_{kind}.json'
+        results[kind] = json.loads(path.read_text()) if path.exists() else None
+    text = ''.join(lines)
+    report = bag.parent / f'{bag.name}_report' / 'report.json'
+    loop_errors: list[float] = []
+    if report.exists():
+        table = json.loads(report.read_text())['table']
+        loop_errors = [loop['max_error_mm'] for loop in table['loops']]
+    gap = _GAP.search(text)
+    lag = _LAG.search(text)
+    params = results.get('params') or {}
+    answers = [t for times in (params.get('times_s') or {}).values() for t in times]
+    unanswered = sum((params.get('unanswered') or {}).values()) if params else None
+    return {
+        'variant': variant, 'index': index, 'exit_code': code, 'wall_s': wall,
+        'passed_check': code == 0 and 'realtime tracking within its model' in text,
+        'loop_max_mm': loop_errors,
+        'loop2_max_mm': max(loop_errors[1:]) if len(loop_errors) > 1 else None,
+        'max_command_gap_s': float(gap.group(1)) * 1e-3 if gap else None,
+        'max_lag_s': float(lag.group(1)) * 1e-3 if lag else None,
+        'stale_events': len(_STALE.findall(text)),
+        'service_calls': len(answers) + (unanswered or 0),
+        'service_unanswered': unanswered,
+        'service_answer_max_s': max(answers) if answers else None,
+        'hz_received': (results.get('hz') or {}).get('received'),
+        'churn_joins': (results.get('churn') or {}).get('joins'),
+        'probe_failures': params.get('failures', []),
+        'run_tail': lines[-3:],
+    }
+
+
+def summarise(runs: list[dict[str, Any]], variant: str) -> list[dict[str, Any]]:
+    """Return the figures of one variant's runs."""
+    mine = [r for r in runs if r['variant'] == variant]
+    passed = sum(r['passed_check'] and r['loop2_max_mm'] is not None
+                 and r['loop2_max_mm'] <= PAPER_LOOP2_MM for r in mine)
+    loop2 = [r['loop2_max_mm'] for r in mine if r['loop2_max_mm'] is not None]
+    gaps = [r['max_command_gap_s'] for r in mine if r['max_command_gap_s'] is not None]
+    answers = [r['service_answer_max_s'] for r in mine if r['service_answer_max_s'] is not None]
+    calls = sum(r['service_calls'] or 0 for r in mine)
+    unanswered = sum(r['service_unanswered'] or 0 for r in mine)
+    prefix = f'{variant}: ' if variant != 'default' else ''
+    return [
+        figure(f'{prefix}runs failing their check or a loop >= 2 above the paper',
+               len(mine) - passed, 'runs', target=0, note=f'of {len(mine)} runs'),
+        figure(f'{prefix}loop >= 2 max tip error, worst run', max(loop2) if loop2 else None,
+               'mm', target=PAPER_LOOP2_MM),
+        figure(f'{prefix}longest gap of /motor_commands, worst run',
+               max(gaps) * 1e3 if gaps else None, 'ms', target=GAP_TARGET_S * 1e3),
+        figure(f'{prefix}stale events in the logs', sum(r['stale_events'] for r in mine),
+               'events', target=0),
+        figure(f'{prefix}service calls unanswered', unanswered, 'calls', target=0,
+               note=f'of {calls} calls'),
+        figure(f'{prefix}slowest service answer', max(answers) if answers else None, 's',
+               target=ANSWER_TARGET_S),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the variants round-robin; print and write the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--loops', type=int, default=4)
+    parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--tools', default='hz,params,churn,echo')
+    parser.add_argument('--variant', action='append', choices=sorted(VARIANTS))
+    parser.add_argument('--keep', default=None, help='keep the bags and logs in this folder')
+    args = parser.parse_args(argv)
+    variants = args.variant or ['default']
+    tools = [t for t in args.tools.split(',') if t]
+    domain = benchlib.domain('introspection')
+    work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix='introspection_'))
+    work.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for index in range(args.repeat):
+        for variant in variants:
+            result = one_run(variant, args.loops, tools, domain, work, index)
+            runs.append(result)
+            print(json.dumps({k: v for k, v in result.items() if k != 'run_tail'}),
+                  flush=True)
+    figures = [f for variant in variants for f in summarise(runs, variant)]
+    benchlib.print_figures('Realtime with the ROS tools beside it', figures)
+    details = {'runs': runs, 'tools': tools, 'loops': args.loops,
+               'variants': {v: VARIANTS[v][0] for v in variants}}
+    benchlib.write_results('introspection', figures, details=details)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

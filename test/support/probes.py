@@ -1,0 +1,282 @@
+"""
+What a ROS user attaches to a running graph, as separate processes at normal priority.
+
+::
+
+    python test/support/probes.py hz --topic /joint_states --out hz.json
+    python test/support/probes.py params --node /controller --out params.json
+    python test/support/probes.py churn --period 1.0 --out churn.json
+    python test/support/probes.py echo --topic /diagnostics --out echo.json
+
+``hz`` is ``ros2 topic hz``: a subscription with the QoS the tool chooses for the publishers it
+finds (best effort when any of them is, as ``qos_profile_sensor_data``), every message
+deserialised in a Python callback. ``params`` is ``ros2 param get/set/list/describe`` and
+``ros2 service call NODE/reset``: each round is a new participant (as the command line without
+its daemon), which waits for the node's services, then calls each once and times the answer;
+the set writes the value it has just read, so the run is not re-tuned. ``churn`` is a
+participant that joins and leaves every period, with a node, a subscription of the topic and
+a parameter client. ``echo`` is ``ros2 topic echo /diagnostics``. Each probe runs until SIGINT
+or SIGTERM, then writes its figures as JSON to ``--out`` and prints ``PROBE DONE``. It prints
+``PROBE READY`` once it runs (``hz``, ``echo``: once a publisher is matched).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+import signal
+import sys
+import time
+from typing import Any, Callable
+
+#: This script (``python SCRIPT hz|params|churn|echo ...``).
+SCRIPT = str(Path(__file__).resolve())
+#: How long a service call or a wait for a service may take before it counts as unanswered [s]
+#: (the command line's own ``wait_for_service`` timeout is 5 s with ``--spin-time`` as given).
+CALL_TIMEOUT = 5.0
+
+
+class _Stop:
+    requested = False
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    _Stop.requested = True
+
+
+def _install_signals() -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
+
+
+def _write(path: str, result: dict[str, Any]) -> None:
+    Path(path).write_text(json.dumps(result, indent=1, sort_keys=True), encoding='utf-8')
+    print('PROBE DONE', flush=True)
+
+
+def _init() -> Any:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    return context
+
+
+def _tool_qos(node: Any, topic: str) -> Any:
+    """The QoS ``ros2 topic hz/echo`` choose: best effort if any publisher offers it."""
+    from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+                           qos_profile_sensor_data)
+    infos = node.get_publishers_info_by_topic(topic)
+    if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
+        return qos_profile_sensor_data
+    profile = QoSProfile(depth=10)
+    if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                     for i in infos):
+        profile.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return profile
+
+
+def _wait_publishers(node: Any, executor: Any, topic: str, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not _Stop.requested and time.monotonic() < deadline:
+        if node.count_publishers(topic):
+            return True
+        executor.spin_once(timeout_sec=0.05)
+    return False
+
+
+def _subscribe_and_count(args: argparse.Namespace, on_message: Callable[[Any], None]) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from resonant_ctrl.nodes.mcap_logger import message_class
+
+    context = _init()
+    node = rclpy.create_node(f'probe_{args.command}', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    found = _wait_publishers(node, executor, args.topic, args.timeout)
+    received = {'count': 0, 'first': None, 'last': None}
+    if found:
+        msg_type = message_class(args.type)
+
+        def callback(msg: Any) -> None:
+            now = time.monotonic()
+            received['count'] += 1
+            received['first'] = received['first'] or now
+            received['last'] = now
+            on_message(msg)
+
+        node.create_subscription(msg_type, args.topic, callback, _tool_qos(node, args.topic))
+        print('PROBE READY', flush=True)
+    while found and not _Stop.requested:
+        executor.spin_once(timeout_sec=0.1)
+    span = (received['last'] or 0.0) - (received['first'] or 0.0)
+    result = {'topic': args.topic, 'matched': found, 'received': received['count'],
+              'rate_hz': (received['count'] - 1) / span if span > 0 else 0.0}
+    node.destroy_node()
+    context.try_shutdown()
+    _write(args.out, result)
+    return 0 if found else 1
+
+
+def _hz(args: argparse.Namespace) -> int:
+    # ros2 topic hz keeps a window of arrival times; deserialising the message is the
+    # costlier part of what a Python tool does per message.
+    window: list[float] = []
+
+    def on_message(msg: Any) -> None:
+        window.append(time.monotonic())
+        if len(window) > 10000:
+            del window[:5000]
+
+    return _subscribe_and_count(args, on_message)
+
+
+def _echo(args: argparse.Namespace) -> int:
+    def on_message(msg: Any) -> None:
+        from rosidl_runtime_py import message_to_yaml  # noqa: F401 - if present, as echo
+        message_to_yaml(msg)
+
+    try:
+        import rosidl_runtime_py  # noqa: F401
+    except ImportError:
+        def on_message(msg: Any) -> None:  # noqa: F811 - the same work without the package
+            repr(msg)
+    return _subscribe_and_count(args, on_message)
+
+
+def _params(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter, parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+    from std_srvs.srv import Trigger
+
+    _install_signals()
+    calls: dict[str, list[float | None]] = {
+        'wait': [], 'get': [], 'set': [], 'list': [], 'describe': [], 'reset': []}
+    failures: list[str] = []
+    print('PROBE READY', flush=True)
+    rounds = 0
+    while not _Stop.requested:
+        round_start = time.monotonic()
+        context = _init()
+        node = rclpy.create_node(f'probe_params_{rounds}', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        client = AsyncParameterClient(node, args.node)
+        reset = node.create_client(Trigger, f'{args.node}/reset')
+
+        def timed(name: str, call: Callable[[], Any]) -> Any:
+            start = time.monotonic()
+            future = call()
+            executor.spin_until_future_complete(future, timeout_sec=CALL_TIMEOUT)
+            if not future.done():
+                calls[name].append(None)
+                failures.append(f'round {rounds}: {name} unanswered after {CALL_TIMEOUT} s')
+                return None
+            calls[name].append(time.monotonic() - start)
+            return future.result()
+
+        start = time.monotonic()
+        ready = False
+        while time.monotonic() - start < CALL_TIMEOUT and not ready:
+            ready = client.services_are_ready() and reset.service_is_ready()
+            executor.spin_once(timeout_sec=0.01)
+        calls['wait'].append(time.monotonic() - start if ready else None)
+        if not ready:
+            failures.append(f'round {rounds}: services of {args.node} not found after '
+                            f'{CALL_TIMEOUT} s')
+        else:
+            got = timed('get', lambda: client.get_parameters([args.name]))
+            timed('list', lambda: client.list_parameters([], 1))
+            timed('describe', lambda: client.describe_parameters([args.name]))
+            if got is not None and got.values:
+                value = parameter_value_to_python(got.values[0])
+                answer = timed('set', lambda: client.set_parameters(
+                    [Parameter(args.name, value=value)]))
+                if answer is not None and not answer.results[0].successful:
+                    failures.append(f'round {rounds}: set refused: {answer.results[0].reason}')
+            if args.reset:
+                timed('reset', lambda: reset.call_async(Trigger.Request()))
+        node.destroy_node()
+        executor.shutdown()
+        context.try_shutdown()
+        rounds += 1
+        remaining = args.period - (time.monotonic() - round_start)
+        end = time.monotonic() + max(0.0, remaining)
+        while not _Stop.requested and time.monotonic() < end:
+            time.sleep(0.05)
+    answered = {k: [t for t in v if t is not None] for k, v in calls.items()}
+    result = {'node': args.node, 'rounds': rounds, 'failures': failures,
+              'calls': {k: len(v) for k, v in calls.items()},
+              'unanswered': {k: sum(t is None for t in v) for k, v in calls.items()},
+              'max_s': {k: max(v) if v else None for k, v in answered.items()},
+              'times_s': answered}
+    _write(args.out, result)
+    return 0
+
+
+def _churn(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter_client import AsyncParameterClient
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    _install_signals()
+    print('PROBE READY', flush=True)
+    joins = 0
+    while not _Stop.requested:
+        start = time.monotonic()
+        context = _init()
+        node = rclpy.create_node(f'probe_churn_{joins}', context=context)
+        node.create_subscription(JointState, args.topic, lambda _: None,
+                                 qos_profile_sensor_data)
+        AsyncParameterClient(node, args.node)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        while not _Stop.requested and time.monotonic() - start < args.period / 2:
+            executor.spin_once(timeout_sec=0.05)
+        node.destroy_node()
+        executor.shutdown()
+        context.try_shutdown()
+        joins += 1
+        while not _Stop.requested and time.monotonic() - start < args.period:
+            time.sleep(0.05)
+    _write(args.out, {'joins': joins, 'period_s': args.period})
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one probe until SIGINT or SIGTERM."""
+    parser = argparse.ArgumentParser(prog='probes.py')
+    commands = parser.add_subparsers(dest='command', required=True)
+    for name in ('hz', 'echo'):
+        sub = commands.add_parser(name)
+        sub.add_argument('--topic', default='/joint_states' if name == 'hz' else '/diagnostics')
+        sub.add_argument('--type', default='sensor_msgs/msg/JointState' if name == 'hz'
+                         else 'diagnostic_msgs/msg/DiagnosticArray')
+        sub.add_argument('--timeout', type=float, default=60.0,
+                         help='how long to wait for a publisher [s]')
+        sub.add_argument('--out', required=True)
+    sub = commands.add_parser('params')
+    sub.add_argument('--node', default='/controller')
+    sub.add_argument('--name', default='joint2.lambda')
+    sub.add_argument('--period', type=float, default=2.0)
+    sub.add_argument('--reset', action='store_true', help='also call NODE/reset')
+    sub.add_argument('--out', required=True)
+    sub = commands.add_parser('churn')
+    sub.add_argument('--topic', default='/joint_states')
+    sub.add_argument('--node', default='/controller')
+    sub.add_argument('--period', type=float, default=1.0)
+    sub.add_argument('--out', required=True)
+    args = parser.parse_args(argv)
+    if args.command in ('hz', 'echo'):
+        _install_signals()
+    return {'hz': _hz, 'echo': _echo, 'params': _params, 'churn': _churn}[args.command](args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
