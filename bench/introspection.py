@@ -61,6 +61,15 @@ VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
                                for a in ('-p', f'{node}:rt_threads:=loop')]
                               + [a for node in ('trajectory', 'ik')
                                  for a in ('-p', f'{node}:rt_priority:=0')]),
+    'loop-threads-udp': ('rt_threads loop in every node, and UDPv4 only for the graph',
+                         {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'},
+                         [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
+                          for a in ('-p', f'{node}:rt_threads:=loop')]),
+    'loop-others': ('rt_threads loop; the other threads SCHED_FIFO 10 below (rt_priority_others)',
+                    {}, [a for node, prio in (('trajectory', 10), ('ik', 10), ('controller', 40),
+                                              ('motor_sim', 40))
+                         for a in ('-p', f'{node}:rt_threads:=loop',
+                                   '-p', f'{node}:rt_priority_others:={prio}')]),
     'tiered': ('rt_threads loop in controller and motor_sim; trajectory and ik on normal '
                'scheduling at nice -10', {},
                [a for node in ('controller', 'motor_sim')

@@ -318,11 +318,16 @@ def _realtime_scheduling(node: str, priority: int) -> list[ParamSpec]:
                   'CAP_SYS_NICE or an rtprio limit the OS refuses: one warning, normal '
                   'scheduling (docs/performance.md)', low=0, high=99, read_only=True),
         ParamSpec('rt_threads', 'all', 'realtime: the threads that get rt_priority: all = '
-                  'every thread of the process; loop = the thread that runs the 1 kHz loop '
-                  "and the middleware's receive threads of user data (discovery, events and "
-                  'helpers stay normal, as ros2_control keeps all but its update thread); '
-                  'main = the loop thread alone', choices=('all', 'loop', 'main'),
-                  read_only=True),
+                  'every thread of the process; loop = the thread that runs the 1 kHz path '
+                  '(its own loop thread in controller, motor_sim and ik, the executor in '
+                  "trajectory) and the middleware's receive threads of user data (the rest "
+                  'at rt_priority_others, or normal scheduling, as ros2_control keeps all but '
+                  'its update thread); main = the loop thread alone',
+                  choices=('all', 'loop', 'main'), read_only=True),
+        ParamSpec('rt_priority_others', 0, 'realtime: SCHED_FIFO priority of the threads that '
+                  'rt_threads leaves out (the executor with the parameter services, the '
+                  "middleware's discovery and event threads), below rt_priority; 0 = normal "
+                  'scheduling', low=0, high=99, read_only=True),
         ParamSpec('nice', 0, 'realtime: nice value of every thread of the process (for the '
                   'threads on normal scheduling: below 0 a larger CPU share against other '
                   'normal processes, such as the ROS tools); 0 = unchanged', low=-20, high=19,

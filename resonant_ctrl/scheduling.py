@@ -154,9 +154,15 @@ def select_threads(which: str) -> list[int]:
             if tid == own or is_user_data_receiver(_thread_name(tid), domain)]
 
 
-def set_fifo(priority: int, which: str = 'all') -> tuple[int, int, str]:
+def set_fifo(priority: int, which: str = 'all', others: int = 0) -> tuple[int, int, str]:
     """
     Put the threads ``which`` of this process (:func:`select_threads`) on ``SCHED_FIFO``.
+
+    ``others`` > 0 puts every other thread on ``SCHED_FIFO`` at that (lower) priority: the
+    middleware's discovery and event threads and the executor then still preempt normal
+    load, so a lock or the GIL that one of them holds is never held for long by a thread
+    that normal processes keep off the CPU (the loop waiting on it), while the loop thread
+    preempts them all.
 
     Returns
     -------
@@ -169,10 +175,13 @@ def set_fifo(priority: int, which: str = 'all') -> tuple[int, int, str]:
     total = len(_threads())
     done = 0
     error = ''
-    param = os.sched_param(priority)
-    for tid in select_threads(which):
+    chosen = select_threads(which)
+    plan = [(tid, priority) for tid in chosen]
+    if others:
+        plan += [(tid, others) for tid in _threads() if tid not in chosen]
+    for tid, level in plan:
         try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(level))
             done += 1
         except OSError as exc:
             if exc.errno == errno.ESRCH:  # the thread ended meanwhile
@@ -205,7 +214,8 @@ def lock_memory() -> str:
 
 
 def enter_realtime(priority: int, lock: bool = True, cpus: Sequence[int] = (),
-                   freeze_gc: bool = True, threads: str = 'all', nice: int = 0) -> RealtimeStatus:
+                   freeze_gc: bool = True, threads: str = 'all', nice: int = 0,
+                   others: int = 0) -> RealtimeStatus:
     """
     Apply real-time scheduling to this process; what the OS refuses is reported, not raised.
 
@@ -223,6 +233,8 @@ def enter_realtime(priority: int, lock: bool = True, cpus: Sequence[int] = (),
         caller then runs :func:`collect_garbage` outside its critical path.
     threads
         Which threads get the priority (:func:`select_threads`).
+    others
+        ``SCHED_FIFO`` priority of the threads not in ``threads`` (0: normal scheduling).
     nice
         The nice value of every thread (those on ``SCHED_FIFO`` too, where it has no effect):
         below 0 a larger share of the CPU against other normal processes; 0 leaves it alone.
@@ -241,9 +253,10 @@ def enter_realtime(priority: int, lock: bool = True, cpus: Sequence[int] = (),
             status.refused.append(f'nice {nice} refused ({error}): needs CAP_SYS_NICE or an '
                                   'RLIMIT_NICE limit')
     if priority:
-        done, total, error = set_fifo(priority, threads)
+        done, total, error = set_fifo(priority, threads, others)
         if done:
-            status.scheduling = f'SCHED_FIFO {priority}'
+            status.scheduling = f'SCHED_FIFO {priority}' + (f', others {others}' if others
+                                                            else '')
             status.threads = f'{done} of {total}'
         if error:
             status.refused.append(f'SCHED_FIFO {priority} refused ({error}): needs '

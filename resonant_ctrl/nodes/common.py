@@ -363,7 +363,8 @@ def enter_realtime_scheduling(node: Node, values: dict[str, Any]) -> RealtimeSta
         return RealtimeStatus()
     status = enter_realtime(values['rt_priority'], values['lock_memory'],
                             parse_cpus(values['cpus']), values['freeze_gc'],
-                            values['rt_threads'], values['nice'])
+                            values['rt_threads'], values['nice'],
+                            values['rt_priority_others'])
     logger = node.get_logger()
     logger.info(format_scheduling(status.summary()))
     for refusal in status.refused:
