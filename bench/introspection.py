@@ -93,6 +93,15 @@ def _probe(kind: str, out: Path, domain: int, log: Path, extra: list[str]) -> su
                             start_new_session=True)
 
 
+def stop_probes(probes: dict[str, subprocess.Popen]) -> None:
+    """Ask every probe to stop (SIGINT): each writes its figures and exits."""
+    for process in probes.values():
+        try:
+            os.killpg(process.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+
+
 def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
             index: int) -> dict[str, Any]:
     """Run one realtime graph with the probes beside it; return its figures."""
@@ -109,6 +118,7 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
     lines: list[str] = []
     probes: dict[str, subprocess.Popen] = {}
     assert run.stdout is not None
+    stopped = False
     for line in run.stdout:
         lines.append(line)
         if not probes and 'the loop is closed' in line:
@@ -116,14 +126,15 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
                 args = {'params': ['--period', '2.0'], 'churn': ['--period', '1.0']}.get(kind, [])
                 probes[kind] = _probe(kind, work / f'{name}_{kind}.json', domain,
                                       work / f'{name}_{kind}.log', args)
+        if not stopped and 'motor_sim' in line and '] finished:' in line:
+            # The graph stops now: a call from here on would find no node to answer it.
+            stop_probes(probes)
+            stopped = True
     code = run.wait()
     wall = time.monotonic() - started
     log_path.write_text(''.join(lines), encoding='utf-8')
-    for process in probes.values():
-        try:
-            os.killpg(process.pid, signal.SIGINT)
-        except ProcessLookupError:
-            pass
+    if not stopped:
+        stop_probes(probes)
     results: dict[str, Any] = {}
     for kind, process in probes.items():
         try:

@@ -59,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
         ('analysis', ['analysis.py', '--bag', str(bag)]),
         ('logger', ['logger_throughput.py']),
         ('namespaces', ['namespaces.py']),
+        ('introspection', ['introspection.py']),
         ('tune_parallel', ['tune_parallel.py']),
     ]
     if args.soak > 0:

@@ -218,6 +218,13 @@ OUTPUTS: dict[str, Output] = {
                  *(f'realtime_*/{run}/{key}' for run in ('default', 'variant')
                    for key in ('on_time', 'p50', 'p99', 'cpu_cores', 'per_node',
                                'other_cores')))),
+    'introspection': Output(
+        figures=('runs failing their check or a loop >= 2 above the paper',
+                 'loop >= 2 max tip error, worst run', 'longest gap of /motor_commands, worst run',
+                 'stale events in the logs', 'service calls unanswered',
+                 'slowest service answer'),
+        details=('tools', 'loops', 'variants', 'runs/*/exit_code', 'runs/*/loop_max_mm',
+                 'runs/*/max_command_gap_s', 'runs/*/service_calls')),
     'realtime_levers': Output(
         # Patterns: ``--only`` picks the variants (bench/smoke.py runs two).
         figures=tuple(f'*: {label}' for label in (

@@ -89,6 +89,8 @@ STEPS = (
     Step('floor_variants', 'floor_variants.py', ('--seconds', '0.2')),
     Step('graph_variants', 'graph_variants.py', ('--loops', '1', '--seconds', '1',
                                                  '--only', 'no-tip-actual')),
+    Step('introspection', 'introspection.py', ('--loops', '1', '--repeat', '1',
+                                               '--tools', 'params,echo')),
     Step('realtime_levers', 'realtime_levers.py', ('--seconds', '1', '--warmup', '0.5',
                                                    '--only', 'all-on,no-bursts')),
     # Two loops: py-spy attaches a second after the graph is ready, and must find it running.

@@ -586,7 +586,7 @@ MOTOR_SIM = [MODE] + _joint_plant_specs() + TIP_PATH + ARM + [
 #: ``motor_sim/load_torque`` has a publisher only with ``dynamics: mujoco``.
 GRAPH_TOPICS = ['tip/reference', 'tip/actual', 'tip/error', 'joint_setpoints', 'joint_states',
                 'motor_commands', 'trajectory/omega0', 'robot_description', 'markers', '/clock',
-                '/diagnostics', 'motor_sim/load_torque']
+                '/diagnostics', 'motor_sim/load_torque', 'controller/design']
 #: The absolute topics of a graph (rclpy's time source reads ``/clock``); under a namespace
 #: ``resonant-ctrl run`` and the launch file remap them into it (``/arm1/clock``), so that
 #: two graphs in one ROS domain keep their own simulated clock and diagnostics.

@@ -115,7 +115,7 @@ def is_user_data_receiver(name: str, domain_id: int) -> bool:
     if match is None:
         return False
     offset = int(match.group(2)) - _PORT_BASE - _DOMAIN_GAIN * domain_id
-    return offset >= 0 and offset % 2 == 1
+    return 0 <= offset < _DOMAIN_GAIN and offset % 2 == 1
 
 
 def _domain_id() -> int:

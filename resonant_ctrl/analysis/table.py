@@ -75,6 +75,7 @@ class TopicNames:
     clock: str = '/clock'
     omega0: str = '/trajectory/omega0'
     load_torque: str = '/motor_sim/load_torque'
+    design: str = '/controller/design'
 
     @classmethod
     def in_namespace(cls, namespace: str) -> TopicNames:

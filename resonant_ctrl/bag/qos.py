@@ -286,6 +286,11 @@ REALTIME_STREAM = QosProfileData(history=HISTORY['keep_last'], depth=100,
 SAMPLED = QosProfileData(history=HISTORY['keep_last'], depth=1,
                          reliability=RELIABILITY['best_effort'],
                          durability=DURABILITY['volatile'])
+#: The controller's designs (``controller/design``): every one reaches the recorder, and a late
+#: joiner gets the current one first.
+DESIGNS = QosProfileData(history=HISTORY['keep_last'], depth=100,
+                         reliability=RELIABILITY['reliable'],
+                         durability=DURABILITY['transient_local'])
 #: /diagnostics, as diagnostic_updater publishes it.
 DIAGNOSTICS = QosProfileData(history=HISTORY['keep_last'], depth=10,
                              reliability=RELIABILITY['reliable'],

@@ -104,7 +104,7 @@ class Series:
     values
         Per type: ``point`` (N, 3) for PointStamped; ``position``, ``velocity``, ``effort``
         (N, J, NaN where a message has fewer entries) for JointState; ``data`` (N,) for
-        Float64.
+        Float64, and for String (Python strings).
     names
         JointState joint names of the first message.
 
@@ -445,7 +445,7 @@ class BagReader:
         """
         Extract stamps and numeric fields of topics into arrays, in one pass over the bag.
 
-        PointStamped, JointState, Float64 and Clock (little-endian CDR) are read directly from
+        PointStamped, JointState, Float64, String and Clock (little-endian CDR) are read from
         the bytes; other types give only times, plus ``header.stamp`` through the generic
         decoder when they have a header.
 
@@ -546,6 +546,7 @@ class _Accumulator:
             'geometry_msgs/msg/PointStamped': self._point_stamped,
             'sensor_msgs/msg/JointState': self._joint_state,
             'std_msgs/msg/Float64': self._float64,
+            'std_msgs/msg/String': self._string,
             'rosgraph_msgs/msg/Clock': self._clock,
         }.get(type_name, self._generic)
 
@@ -590,6 +591,13 @@ class _Accumulator:
         self._times(log_time, publish_time)
         self.rows.append(_F8.unpack_from(data, 4)[0])
 
+    def _string(self, log_time: int, publish_time: int, data: bytes | memoryview) -> None:
+        if data[1] != 1:
+            return self._generic(log_time, publish_time, data)
+        (length,) = _U4.unpack_from(data, 4)
+        self._times(log_time, publish_time)
+        self.rows.append(bytes(data[8:8 + max(length - 1, 0)]).decode('utf-8', 'replace'))
+
     def _clock(self, log_time: int, publish_time: int, data: bytes | memoryview) -> None:
         if data[1] != 1:
             return self._generic(log_time, publish_time, data)
@@ -611,6 +619,8 @@ class _Accumulator:
             self.stamp.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
         if self.type_name == 'std_msgs/msg/Float64':
             self.rows.append(float(obj.data))
+        elif self.type_name == 'std_msgs/msg/String':
+            self.rows.append(str(obj.data))
         elif self.type_name == 'geometry_msgs/msg/PointStamped':
             self.rows.append((obj.point.x, obj.point.y, obj.point.z))
         elif self.type_name == 'sensor_msgs/msg/JointState':
@@ -629,6 +639,8 @@ class _Accumulator:
             series.values['point'] = np.asarray(self.rows, float).reshape(n, 3)
         elif self.type_name == 'std_msgs/msg/Float64':
             series.values['data'] = np.asarray(self.rows, float).reshape(n)
+        elif self.type_name == 'std_msgs/msg/String':
+            series.values['data'] = np.asarray(self.rows, dtype=object).reshape(n)
         elif self.type_name == 'sensor_msgs/msg/JointState':
             for k, key in enumerate(('position', 'velocity', 'effort')):
                 column = [row[k] for row in self.rows]

@@ -29,6 +29,7 @@ import os
 from pathlib import Path
 import sys
 import tempfile
+from typing import Any
 
 from resonant_ctrl.config import parse_overrides
 from resonant_ctrl.config.run import RunConfig
@@ -128,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             code = _analyse(args.bag, args.report)  # fails a realtime run off the wall clock
             if code == 0 and args.mode == 'realtime':
-                code = _check_tracking(plan.config, *_recorded_figures(_report_dir(args)))
+                code = _check_tracking(plan.config,
+                                       *_recorded_figures(_report_dir(args), args.bag))
             if code == 0:
                 _write_frames(args.bag)
     return code
@@ -144,26 +146,38 @@ def _check_realtime(bag: Path, config: RunConfig) -> int:
     if problem:
         print(f'[run] FAILED: the simulated arm did not keep the wall clock: {problem}')
         return 1
-    table = tracking_table(align(run), *trajectory_period(run))
+    from resonant_ctrl.analysis.designs import recorded_designs
+    aligned = align(run)
+    table = tracking_table(aligned, *trajectory_period(run))
     control = control_timing(run)
     latency = control.latency_us if control is not None else None
     return _check_tracking(config, [loop.max_error_mm for loop in table.loops],
-                           latency.p50 * 1e-6 if latency is not None else 0.0)
+                           latency.p50 * 1e-6 if latency is not None else 0.0,
+                           recorded_designs(run), aligned.t0_ns)
 
 
-def _recorded_figures(report: Path) -> tuple[list[float], float]:
-    """Return the max tip error per loop [mm] and the median latency [s] of a report."""
+def _recorded_figures(report: Path, bag: Path) -> tuple[list[float], float, Any, int]:
+    """Return a report's max tip error per loop [mm], median latency [s], designs and t0."""
     import json
+    from resonant_ctrl.analysis.designs import bag_designs
     data = json.loads((report / 'report.json').read_text(encoding='utf-8'))
     latency = ((data['timing'].get('control') or {}).get('latency_us') or {}).get('p50')
     return ([loop['max_error_mm'] for loop in data['table']['loops']],
-            latency * 1e-6 if latency is not None else 0.0)
+            latency * 1e-6 if latency is not None else 0.0, bag_designs(bag),
+            int(data['table']['t0_ns']))
 
 
-def _check_tracking(config: RunConfig, measured_mm: list[float], delay_s: float) -> int:
-    """Realtime: fail (1) when the loop tracked far worse than its model."""
+def _check_tracking(config: RunConfig, measured_mm: list[float], delay_s: float,
+                    designs: Any = (), t0_ns: int = 0) -> int:
+    """Realtime: fail (1) when the loop tracked far worse than its model (re-tunes included)."""
+    from resonant_ctrl.analysis.designs import re_designs
     from resonant_ctrl.study.model_check import check_tracking
-    check = check_tracking(config, measured_mm, delay_s)
+    check = check_tracking(config, measured_mm, delay_s, designs=re_designs(designs, t0_ns),
+                           t0_ns=t0_ns)
+    for loop, what in check.retunes:
+        print(f'[run] re-tuned in loop {loop} ({what}): the model re-designs at the same cycle')
+    if check.unchecked:
+        print(f'[run] not checked against the model {check.unchecked}')
     problem = check.problem()
     if problem:
         print(f'[run] FAILED: the realtime loop did not track as its configuration does: '

@@ -39,6 +39,7 @@ The pairing by stamp (lockstep) and the stale-input watch (realtime) are
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
@@ -53,14 +54,14 @@ from resonant_ctrl.controller.loop import (
     CONTROL, InputEvent, InputWatch, JOINT_STATES, LockstepPairing, ZERO_VOLTS)
 from resonant_ctrl.monitoring import DropCounter, joint_positions, joint_problem, StampGate
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
+    declare_parameters, DESIGNS_QOS, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
     enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, rclpy_qos,
     run_node,
     set_stamp, stamp_to_ns, stream_qos, TakenSubscription)
 from resonant_ctrl.params import command_indices, CONTROLLER, JOINTS
 from resonant_ctrl.timing import LoopStatistics
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 
 __all__ = ['bank_settings', 'ControllerNode', 'main']
@@ -82,6 +83,11 @@ class ControllerNode(Node):
         # node for the 0.4 s of the import.
         import scipy.optimize  # noqa: F401
         self.topic_omega0 = math.nan
+        self.design_publisher = self.create_publisher(String, '~/design', DESIGNS_QOS)
+        #: The stamp [ns] of the last command published, and of the last state the bank
+        #: answered (set with the update, under the bank lock).
+        self.last_stamp: int | None = None
+        self.updated_stamp: int | None = None
         #: Held by the realtime loop around each update and by whatever replaces or resets the
         #: bank from the executor's thread.
         self.bank_lock = threading.Lock()
@@ -89,7 +95,7 @@ class ControllerNode(Node):
         omega0 = self._omega0(self.values)
         if math.isfinite(omega0):
             self.bank = ControllerBank(bank_settings(self.values, omega0))
-            self._log_design('initial design')
+            self._log_design('initial design', self.values)
         # Lockstep: the pairs by stamp (kept until the first design); realtime: the setpoint
         # of each state's instant and the stale-input watch. Both exist before anything can
         # design (the parameter guard, /trajectory/omega0).
@@ -106,8 +112,6 @@ class ControllerNode(Node):
         tolerance = int(round(self.values['future_tolerance'] * 1e9))
         self.setpoint_gate = StampGate(tolerance, self._now_ns)
         self.state_gate = StampGate(tolerance, self._now_ns)
-        #: The stamp [ns] of the last command published.
-        self.last_stamp: int | None = None
         self.nonfinite_outputs = 0
         mode, input_qos = self.values['mode'], self.values['input_qos']
         #: The names of joints 1..3 in the joint states (the robot's), and of the commands.
@@ -185,15 +189,16 @@ class ControllerNode(Node):
         fresh = ControllerBank(settings)
         with self.bank_lock:
             self.bank = self.bank.handover(fresh) if self.bank is not None else fresh
-            after = ('' if self.last_stamp is None
-                     else f' after the cycle stamped {self.last_stamp} ns')
-        self._log_design(f're-designed{after}')
+            after = ('' if self.updated_stamp is None
+                     else f' after the cycle stamped {self.updated_stamp} ns')
+        self._log_design(f're-designed{after}', values)
         if self.pairing is not None:
             for cycle in self.pairing.release():  # the cycles kept until the first design
                 self._answer(*cycle)
 
-    def _log_design(self, what: str) -> None:
+    def _log_design(self, what: str, values: dict[str, Any]) -> None:
         assert self.bank is not None
+        self._publish_design(what, values)
         figures = ', '.join(f'{name}: Ms={r.Ms.value:.3f} Mp={r.Mp.value:.3f}'
                             for name, r in zip(JOINTS, self.bank.robustness()))
         s = self.bank.settings
@@ -201,6 +206,21 @@ class ControllerNode(Node):
             f'{what}: omega0={s.omega0:.6g} rad/s, lambda='
             f'{[j.lam for j in s.joints]}, harmonics={s.harmonics}, method={s.method}, '
             f'ts={s.ts}; {figures}')
+
+    def _publish_design(self, what: str, values: dict[str, Any]) -> None:
+        """
+        Publish the design in force on ``~/design`` (JSON, :mod:`resonant_ctrl.analysis.designs`).
+
+        ``after_stamp_ns`` is the stamp of the last state the previous design answered (None
+        before the first cycle), ``omega0`` and ``values`` what :func:`bank_settings` designed
+        from: the closed-loop model of the run re-designs with the same call at the same cycle.
+        """
+        assert self.bank is not None
+        msg = String()
+        msg.data = json.dumps({'what': what, 'after_stamp_ns': self.updated_stamp,
+                               'omega0': self.bank.settings.omega0,
+                               'values': values}, sort_keys=True)
+        self.design_publisher.publish(msg)
 
     def _on_omega0(self, msg: Float64) -> None:
         if not (math.isfinite(msg.data) and 0.0 < msg.data <= OMEGA0_MAX):
@@ -319,6 +339,7 @@ class ControllerNode(Node):
         start = time.perf_counter_ns()
         with self.bank_lock:
             voltages = self.bank.update(setpoint, state, velocity)
+            self.updated_stamp = stamp
         if not math.isfinite(voltages[0] + voltages[1] + voltages[2]):
             voltages = self._nonfinite_output(voltages)
         self._publish(stamp, voltages)

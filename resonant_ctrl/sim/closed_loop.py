@@ -53,7 +53,8 @@ class LoopRun:
 def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
              motors: JointDrives,
              steps: int, start: Sequence[float] | None = None, elbow: Elbow = 'up',
-             baseline: str | None = None, delay: float = 0.0) -> LoopRun:
+             baseline: str | None = None, delay: float = 0.0,
+             retunes: Sequence[tuple[int, BankSettings]] = ()) -> LoopRun:
     """
     Run the loop for ``steps`` steps of ``settings.ts``.
 
@@ -79,6 +80,10 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
         Input delay [s], ``0 <= delay < ts``: command k is applied from ``k ts + delay`` on, the
         one before it until then, as in a realtime loop whose answer takes ``delay`` (the
         amplifier applies a command when it arrives). 0 is the sampled loop of the paper.
+    retunes
+        ``(k, settings)``: from step ``k`` on the controllers are re-designed for ``settings``,
+        bumpless (:meth:`~resonant_ctrl.controller.bank.ControllerBank.retuned`), as the
+        controller node re-designs between two cycles.
 
     Returns
     -------
@@ -87,6 +92,9 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
 
     """
     bank = ControllerBank(settings) if baseline is None else BaselineBank(baseline, settings)
+    if retunes and baseline is not None:
+        raise ValueError('retunes re-design the resonant controllers, not a baseline')
+    schedule = dict(retunes)
     ts = settings.ts
     if not 0.0 <= delay < ts:
         raise ValueError(f'delay must be >= 0 and < ts = {ts} s, got {delay!r}')
@@ -115,6 +123,8 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
                      (setpoint[1] - previous_setpoint[1]) / dt,
                      (setpoint[2] - previous_setpoint[2]) / dt))
         previous_setpoint = setpoint
+        if k in schedule:
+            bank = bank.retuned(schedule[k])
         u = bank.update(setpoint, measured, velocity)
         out['ref'][k] = state.position
         out['act'][k] = arm.forward(measured)

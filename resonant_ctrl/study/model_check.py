@@ -10,7 +10,12 @@ whatever its time base: :func:`check_tracking` says so, and ``resonant-ctrl run`
 run (exit 1) rather than report success.
 
 The model's loop 1 is the start transient; from loop 2 on it is periodic, so two simulated
-loops give the bound of every later loop.
+loops give the bound of every later loop. A run re-tuned while it ran (``controller/design``,
+:mod:`resonant_ctrl.analysis.designs`) is modelled with the same re-designs at the same
+cycles, loop by loop: the re-tune's transient is then the model's too, and a stall is not.
+A path switch (a new ω0) starts a path segment that this model does not follow: the loops
+from the one the switch falls in are left unchecked, and :attr:`TrackingCheck.unchecked`
+says so.
 """
 
 from __future__ import annotations
@@ -19,7 +24,9 @@ from dataclasses import dataclass
 import math
 from typing import Sequence
 
-from resonant_ctrl.config.run import RunConfig
+from resonant_ctrl.analysis.designs import Design
+from resonant_ctrl.config.run import bank_settings, RunConfig
+from resonant_ctrl.controller.bank import BankSettings
 from resonant_ctrl.study.simulation import simulate_run
 
 #: A realtime loop that tracks more than this many times worse than its model failed. Normal
@@ -51,6 +58,10 @@ class TrackingCheck:
     model_mm: tuple[float, ...]
     delay_s: float
     factor: float
+    #: Re-designs the model made, as (loop, what the controller logged).
+    retunes: tuple[tuple[int, str], ...] = ()
+    #: Why the last loops were not compared ('' when every loop was).
+    unchecked: str = ''
 
     def problem(self) -> str:
         """Return the first loop that tracked worse than ``factor`` times its model, or ''."""
@@ -64,7 +75,8 @@ class TrackingCheck:
 
 
 def check_tracking(config: RunConfig, measured_mm: Sequence[float], delay_s: float,
-                   factor: float = REALTIME_ERROR_FACTOR) -> TrackingCheck:
+                   factor: float = REALTIME_ERROR_FACTOR, designs: Sequence[Design] = (),
+                   t0_ns: int = 0) -> TrackingCheck:
     """
     Compare a realtime run's max tip error per loop with its model's.
 
@@ -79,6 +91,10 @@ def check_tracking(config: RunConfig, measured_mm: Sequence[float], delay_s: flo
         ``[0, 0.9 ts]``, the range a sampled loop with an input delay models.
     factor
         Allowed ratio measured / model, > 1.
+    designs, t0_ns
+        The run's re-designs after its first paired stamp ``t0_ns``
+        (:func:`~resonant_ctrl.analysis.designs.re_designs`); each takes effect in the model
+        at the cycle after the last one its predecessor answered.
 
     Returns
     -------
@@ -97,7 +113,39 @@ def check_tracking(config: RunConfig, measured_mm: Sequence[float], delay_s: flo
     delay = min(max(float(delay_s), 0.0), 0.9 * config.ts) if math.isfinite(delay_s) else 0.0
     if not measured:
         return TrackingCheck((), (), delay, factor)
-    model = simulate_run(config, min(2, len(measured)), delay=delay)
-    loops = [e * 1e3 for e in model.max_error_per_loop(config.period)]
-    bounds = tuple(loops[min(k, len(loops) - 1)] for k in range(len(measured)))
-    return TrackingCheck(measured, bounds, delay, factor)
+    retunes, notes, unchecked = _model_retunes(config, designs, t0_ns)
+    if unchecked:
+        measured = measured[:unchecked[0]]
+        if not measured:
+            return TrackingCheck((), (), delay, factor, unchecked=unchecked[1])
+    if not retunes:
+        model = simulate_run(config, min(2, len(measured)), delay=delay)
+        loops = [e * 1e3 for e in model.max_error_per_loop(config.period)]
+        bounds = tuple(loops[min(k, len(loops) - 1)] for k in range(len(measured)))
+    else:
+        model = simulate_run(config, len(measured), delay=delay, retunes=retunes)
+        loops = [e * 1e3 for e in model.max_error_per_loop(config.period)]
+        bounds = tuple(loops[:len(measured)])
+        measured = measured[:len(bounds)]
+    return TrackingCheck(measured, bounds, delay, factor, tuple(notes),
+                         unchecked[1] if unchecked else '')
+
+
+def _model_retunes(config: RunConfig, designs: Sequence[Design], t0_ns: int) -> tuple[
+        list[tuple[int, BankSettings]], list[tuple[int, str]], tuple[int, str] | None]:
+    """Return the model's re-designs, the loops they fall in, and the loops left unchecked."""
+    ts_ns = int(round(config.ts * 1e9))
+    period = config.period
+    retunes: list[tuple[int, BankSettings]] = []
+    notes: list[tuple[int, str]] = []
+    for design in designs:
+        assert design.after_stamp_ns is not None
+        step = (design.after_stamp_ns - t0_ns) // ts_ns + 1
+        loop = int(step * config.ts // period) + 1
+        if not math.isclose(design.omega0, config.omega0, rel_tol=1e-9):
+            return retunes, notes, (loop - 1, f'from loop {loop} on: the path changed '
+                                    f'(omega0 {design.omega0:.6g} rad/s), a segment the model '
+                                    'does not follow')
+        retunes.append((step, bank_settings(design.values, design.omega0)))
+        notes.append((loop, design.what))
+    return retunes, notes, None

@@ -10,9 +10,10 @@ The closed loop of a run configuration, simulated without ROS (the graph's oracl
 from __future__ import annotations
 
 import os
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from resonant_ctrl.config.run import load_run_config, RunConfig
+from resonant_ctrl.controller.bank import BankSettings
 from resonant_ctrl.params import JOINTS
 from resonant_ctrl.sim.closed_loop import LoopRun, simulate
 
@@ -54,7 +55,8 @@ def tuned(config: RunConfig, lambda_factor: float | None = None,
 
 
 def simulate_run(config: RunConfig, loops: float, baseline: str | None = None,
-                 delay: float = 0.0) -> LoopRun:
+                 delay: float = 0.0,
+                 retunes: Sequence[tuple[int, BankSettings]] = ()) -> LoopRun:
     """
     Simulate ``loops`` trajectory loops of a run (as ``resonant-ctrl run`` would start it).
 
@@ -69,6 +71,9 @@ def simulate_run(config: RunConfig, loops: float, baseline: str | None = None,
     delay
         Input delay of the loop [s] (:func:`~resonant_ctrl.sim.closed_loop.simulate`): the
         realtime graph's answer time.
+    retunes
+        Re-designs ``(step, settings)`` during the run
+        (:func:`~resonant_ctrl.sim.closed_loop.simulate`).
 
     Raises
     ------
@@ -78,7 +83,7 @@ def simulate_run(config: RunConfig, loops: float, baseline: str | None = None,
     """
     return simulate(config.trajectory, config.arm, config.bank_settings(), config.motor_bank(),
                     config.steps(loops), config.start_positions(), config.elbow, baseline,
-                    delay)
+                    delay, retunes)
 
 
 def simulate_config(config: str | os.PathLike, loops: float,

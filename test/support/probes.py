@@ -11,9 +11,10 @@ What a ROS user attaches to a running graph, as separate processes at normal pri
 ``hz`` is ``ros2 topic hz``: a subscription with the QoS the tool chooses for the publishers it
 finds (best effort when any of them is, as ``qos_profile_sensor_data``), every message
 deserialised in a Python callback. ``params`` is ``ros2 param get/set/list/describe`` and
-``ros2 service call NODE/reset``: each round is a new participant (as the command line without
-its daemon), which waits for the node's services, then calls each once and times the answer;
-the set writes the value it has just read, so the run is not re-tuned. ``churn`` is a
+``ros2 service call NODE/reset`` (``--reset``: it restarts the controllers from zero): each round
+is a new participant (as the command line without its daemon), which waits for the node's
+services, then calls each once and times the answer; the set writes the value it has just
+read, so the run is not re-tuned. A call still open when the probe is stopped is not counted. ``churn`` is a
 participant that joins and leaves every period, with a node, a subscription of the topic and
 a parameter client. ``echo`` is ``ros2 topic echo /diagnostics``. Each probe runs until SIGINT
 or SIGTERM, then writes its figures as JSON to ``--out`` and prints ``PROBE DONE``. It prints
@@ -33,7 +34,7 @@ from typing import Any, Callable
 #: This script (``python SCRIPT hz|params|churn|echo ...``).
 SCRIPT = str(Path(__file__).resolve())
 #: How long a service call or a wait for a service may take before it counts as unanswered [s]
-#: (the command line's own ``wait_for_service`` timeout is 5 s with ``--spin-time`` as given).
+#: by default (the command line's own wait for a node's services is 5 s).
 CALL_TIMEOUT = 5.0
 
 
@@ -171,24 +172,30 @@ def _params(args: argparse.Namespace) -> int:
         def timed(name: str, call: Callable[[], Any]) -> Any:
             start = time.monotonic()
             future = call()
-            executor.spin_until_future_complete(future, timeout_sec=CALL_TIMEOUT)
+            while (not future.done() and not _Stop.requested
+                   and time.monotonic() - start < args.timeout):
+                executor.spin_once(timeout_sec=0.01)
             if not future.done():
-                calls[name].append(None)
-                failures.append(f'round {rounds}: {name} unanswered after {CALL_TIMEOUT} s')
+                if not _Stop.requested:  # a stop (the graph ends) interrupts, no failure
+                    calls[name].append(None)
+                    failures.append(f'round {rounds}: {name} unanswered after '
+                                    f'{args.timeout:g} s')
                 return None
             calls[name].append(time.monotonic() - start)
             return future.result()
 
         start = time.monotonic()
         ready = False
-        while time.monotonic() - start < CALL_TIMEOUT and not ready:
+        while time.monotonic() - start < args.timeout and not ready and not _Stop.requested:
             ready = client.services_are_ready() and reset.service_is_ready()
             executor.spin_once(timeout_sec=0.01)
-        calls['wait'].append(time.monotonic() - start if ready else None)
-        if not ready:
+        if ready:
+            calls['wait'].append(time.monotonic() - start)
+        elif not _Stop.requested:
+            calls['wait'].append(None)
             failures.append(f'round {rounds}: services of {args.node} not found after '
-                            f'{CALL_TIMEOUT} s')
-        else:
+                            f'{args.timeout:g} s')
+        if ready:
             got = timed('get', lambda: client.get_parameters([args.name]))
             timed('list', lambda: client.list_parameters([], 1))
             timed('describe', lambda: client.describe_parameters([args.name]))
@@ -266,6 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_argument('--name', default='joint2.lambda')
     sub.add_argument('--period', type=float, default=2.0)
     sub.add_argument('--reset', action='store_true', help='also call NODE/reset')
+    sub.add_argument('--timeout', type=float, default=CALL_TIMEOUT,
+                     help='a call or a wait for the services unanswered this long fails [s]')
     sub.add_argument('--out', required=True)
     sub = commands.add_parser('churn')
     sub.add_argument('--topic', default='/joint_states')

@@ -8,13 +8,14 @@ the time-base check of a recording: ``test/ros/test_realtime.py``.
 
 import math
 import os
+import threading
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 from resonant_ctrl.config.run import load_run_config
 from resonant_ctrl.controller.setpoints import SetpointBuffer
-from resonant_ctrl.scheduling import parse_cpus
+from resonant_ctrl.scheduling import is_user_data_receiver, parse_cpus, select_threads
 from resonant_ctrl.sim.motor import MotorBank, MotorModel, PAPER_GAIN, PAPER_TIME_CONSTANT
 from resonant_ctrl.sim.wallclock import WallClockPlant
 from support import ROOT
@@ -125,6 +126,17 @@ def test_a_command_is_applied_from_its_arrival_and_late_answers_are_counted():
     assert plant.counts.max_lag_ns == 3 * MS + 500_000
 
 
+def test_the_longest_gap_between_commands_is_measured_and_a_watchdog_hold_is_no_command():
+    plant = WallClockPlant(MotorBank.paper(), T0)
+    start = plant.now_ns
+    plant.command((1.0, 1.0, 1.0), start + 100_000)
+    plant.command((1.0, 1.0, 1.0), start + 1_300_000)
+    plant.hold((0.0, 0.0, 0.0), start + 200 * MS)  # the amplifier's watchdog
+    assert plant.counts.max_command_gap_ns == 1_200_000
+    plant.command((2.0, 2.0, 2.0), start + 250 * MS)
+    assert plant.counts.max_command_gap_ns == 250 * MS - 1_300_000
+
+
 def test_before_the_next_instant_nothing_advances():
     plant = WallClockPlant(MotorBank.paper(), T0)
     assert plant.advance(plant.now_ns + MS - 1) == 0
@@ -159,6 +171,25 @@ def test_extrapolation_stops_at_the_horizon_and_capacity_bounds_the_buffer():
 
 
 # -- scheduling ----------------------------------------------------------------------------
+
+def test_user_data_receive_threads_are_told_from_discovery_by_their_port():
+    # Domain 0: 7400 discovery multicast, 7401 user multicast, 7410 + 2p / 7411 + 2p the
+    # discovery / user unicast ports of participant p; domain 5 adds 1250.
+    assert is_user_data_receiver('dds.udp.7411', 0)
+    assert is_user_data_receiver('dds.shm.7415', 0)
+    assert is_user_data_receiver('dds.shm.8663', 5)
+    for name in ('dds.udp.7410', 'dds.shm.7400', 'dds.ev.0', 'dds.asyn.0.1', 'dds.shm.wdog',
+                 'python', 'dds.udp.8663'):
+        assert not is_user_data_receiver(name, 0), name
+
+
+def test_the_loop_thread_set_is_this_thread_and_the_receivers():
+    assert select_threads('main') == [threading.get_native_id()]
+    assert threading.get_native_id() in select_threads('loop')
+    assert set(select_threads('loop')) <= set(select_threads('all'))
+    with pytest.raises(ValueError, match='must be one of all, loop, main'):
+        select_threads('every')
+
 
 def test_cpus_are_checked_against_the_machine():
     assert parse_cpus('') == ()

@@ -33,3 +33,41 @@ def test_the_delay_is_clamped_below_a_period_and_the_factor_checked(config):
     assert check_tracking(config, [], 0.0).problem() == ''
     with pytest.raises(ValueError, match='factor must be a finite number > 1'):
         check_tracking(config, [1.0], 0.0, factor=1.0)
+
+
+def _retune(config, t0_ns, loops_in, **changes):
+    """A re-design ``loops_in`` periods after ``t0_ns``, the step it takes effect at."""
+    from resonant_ctrl.analysis.designs import Design
+    values = dict(config.values('controller'))
+    values.update(changes)
+    ts_ns = int(round(config.ts * 1e9))
+    step = int(loops_in * config.period / config.ts)
+    return Design('re-designed', t0_ns + (step - 1) * ts_ns, config.omega0, values, 0), step
+
+
+def test_a_retune_is_modelled_at_its_cycle_and_a_stall_after_it_still_fails(config):
+    from resonant_ctrl.config.run import bank_settings
+    t0 = 1_797_000_000_000_000_000
+    design, step = _retune(config, t0, 1.5, **{'joint2.lambda': 0.02})
+    truth = simulate_run(config, 3, retunes=[(step, bank_settings(design.values,
+                                                                  design.omega0))])
+    measured = [e * 1e3 for e in truth.max_error_per_loop(config.period)]
+    check = check_tracking(config, measured, 0.0, designs=[design], t0_ns=t0)
+    assert check.problem() == '' and check.retunes == ((2, 're-designed'),)
+    assert check.model_mm == pytest.approx(measured, rel=1e-9)
+    # The re-designed loop differs from the untuned model's: the design is what the model ran.
+    assert abs(measured[1] - check_tracking(config, measured, 0.0).model_mm[1]) > 1e-6
+    stalled = list(measured)
+    stalled[2] *= 50
+    assert check_tracking(config, stalled, 0.0, designs=[design],
+                          t0_ns=t0).problem().startswith('loop 3 max tip error')
+
+
+def test_loops_after_a_path_switch_are_left_unchecked_and_said_so(config):
+    t0 = 1_797_000_000_000_000_000
+    design, _ = _retune(config, t0, 1.2)
+    switched = type(design)(design.what, design.after_stamp_ns, 2.0 * config.omega0,
+                            design.values, 0)
+    check = check_tracking(config, [1.0, 0.007, 5.0, 5.0], 0.0, designs=[switched], t0_ns=t0)
+    assert len(check.measured_mm) == 1 and check.problem() == ''
+    assert check.unchecked.startswith('from loop 2 on: the path changed')

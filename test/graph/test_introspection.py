@@ -1,0 +1,56 @@
+"""
+A realtime run that people look at: the ROS tools' probes beside it, each a real process.
+
+The run is ``resonant-ctrl run --mode realtime`` as a user starts it; once the loop is closed,
+``test/support/probes.py`` runs beside it at normal priority: a new participant every 2 s that
+waits for the controller's services and calls ``get``, ``list``, ``describe`` and ``set``
+(``ros2 param ...``, the set writing back the value read), and a ``/diagnostics`` echo. The
+probes stop when the simulator has finished. The run must pass its own checks (time base,
+tracking within its model), with no stale input, and every call must be answered. Timing
+figures (answer times, command gaps) belong to ``bench/introspection.py``.
+"""
+
+import json
+import os
+import re
+import signal
+
+from support.probes import SCRIPT as PROBES
+from support.ros import domain_id, processes, Process, python, start_run, stop, wait_for_line
+
+#: A generous deadline for one call on a loaded 2-core machine [s] (not a timing target).
+CALL_DEADLINE = 60.0
+
+
+def test_services_answer_and_the_loop_holds_while_tools_look(tmp_path):
+    domain = domain_id()
+    bag = tmp_path / 'realtime'
+    run = start_run('--mode', 'realtime', '--loops', 3, '--bag', bag, domain=domain)
+    lines = wait_for_line(run, 'the loop is closed', timeout=180.0)
+    with processes() as started:
+        params = Process(python(PROBES, 'params', '--node', '/controller', '--period', '2.0',
+                                '--timeout', str(CALL_DEADLINE), '--out',
+                                str(tmp_path / 'params.json')), domain, tmp_path, 'params')
+        echo = Process(python(PROBES, 'echo', '--out', str(tmp_path / 'echo.json')), domain,
+                       tmp_path, 'echo')
+        started += [params, echo]
+        lines += wait_for_line(run, '] finished:', timeout=240.0)
+        for probe in (params, echo):
+            os.killpg(probe.popen.pid, signal.SIGINT)
+        for probe in (params, echo):
+            assert probe.wait(CALL_DEADLINE + 30) == 0, probe.output()
+        code = run.wait(timeout=300)
+        lines += run.stdout.readlines()
+    output = ''.join(lines)
+    assert code == 0, output[-5000:]
+    assert '[run] realtime tracking within its model' in output, output[-3000:]
+    assert not re.search(r'stale|no valid \S*motor_commands', output), output[-5000:]
+    report = json.loads((tmp_path / 'realtime_report' / 'report.json').read_text())
+    assert all(loop['max_error_mm'] <= 0.05 for loop in report['table']['loops'][1:])
+    calls = json.loads((tmp_path / 'params.json').read_text())
+    assert calls['failures'] == [], calls['failures']
+    for kind in ('wait', 'get', 'list', 'describe', 'set'):
+        assert calls['calls'][kind] >= 1 and calls['unanswered'][kind] == 0, calls
+    diagnostics = json.loads((tmp_path / 'echo.json').read_text())
+    assert diagnostics['matched'] and diagnostics['received'] > 0, diagnostics
+    stop(run)
