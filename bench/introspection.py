@@ -1,5 +1,5 @@
 """
-A realtime run with the ROS tools' load beside it: does the loop hold while people look?
+A realtime run with the ROS tools' load beside it: whether the loop holds while people look.
 
     .venv/bin/python bench/introspection.py [--loops 4] [--repeat 3] [--tools hz,params,churn,echo]
         [--variant NAME ...] [--keep DIR]

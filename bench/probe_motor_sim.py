@@ -70,12 +70,15 @@ class ProbedMotorSim(MotorSimNode):
             self.probe_last = k
         super()._publish_state(stamp_ns)
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: JointState, arrival: int = 0) -> None:
+        # Realtime: taken at the tick with its arrival time (system clock) in ``arrival``.
         now = time.perf_counter_ns()
+        if arrival:
+            now -= time.time_ns() - arrival
         k = self._index(stamp_to_ns(msg.header.stamp))
         if 0 <= k < self.probe_n and self.receive_ns[k] < 0:
             self.receive_ns[k] = now
-        super()._on_command(msg)
+        super()._on_command(msg, arrival)
 
     def save(self, path: str) -> None:
         """Write the records (grid samples up to the last published) and the counters."""

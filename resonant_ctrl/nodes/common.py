@@ -257,10 +257,12 @@ class TakenSubscription:
     def wait(self, timeout_s: float) -> None:
         """Block (the GIL released) until a message is there or ``timeout_s`` has passed."""
         handle = self.subscription.handle
+        context = self.helper.context.handle
+        assert context is not None
         if self._wait_set is None:
-            self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.helper.context.handle)
+            self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context)
         wait_set = self._wait_set
-        with self.helper.context.handle, handle:
+        with context, handle:
             wait_set.clear_entities()
             wait_set.add_subscription(handle)
             wait_set.wait(int(timeout_s * 1e9))
@@ -285,7 +287,10 @@ class LoopThread:
     ``rt_threads: loop`` means this thread and the middleware's receive threads of user data).
     ``cycle`` is called over and over until :meth:`stop`; it waits for its own input (a
     subscription, a deadline). An exception in it is logged and ends the process (exit 1):
-    a loop that stopped must not look like one that runs.
+    a loop that stopped must not look like one that runs. A node builds its loop as
+    ``node.loop``; :func:`run_node` starts it once the node is complete (a subclass's
+    constructor included) and sets ``node.scheduling`` to what it got; a node built and
+    driven by hand (a benchmark calling its callbacks) has no loop running.
     """
 
     def __init__(self, node: Node, values: dict[str, Any], cycle: Callable[[], None],
@@ -428,6 +433,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         node = factory()
         executor = make_executor()
         executor.add_node(node)
+        loop = getattr(node, 'loop', None)
+        if isinstance(loop, LoopThread):
+            setattr(node, 'scheduling', loop.start())
         # spin_once in a loop rather than spin(): the EventsExecutor's spin() in the Kilted
         # wheels busy-waits at 100 % CPU and ignores SIGTERM (measured: see docs/performance.md).
         while rclpy.ok() and not _Stop.requested:

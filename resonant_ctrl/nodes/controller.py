@@ -59,6 +59,7 @@ from resonant_ctrl.nodes.common import (
     run_node,
     set_stamp, stamp_to_ns, stream_qos, TakenSubscription)
 from resonant_ctrl.params import command_indices, CONTROLLER, JOINTS
+from resonant_ctrl.scheduling import RealtimeStatus
 from resonant_ctrl.timing import LoopStatistics
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
@@ -165,8 +166,9 @@ class ControllerNode(Node):
         else:
             self.watch_period = min(self.values['stale_timeout'] / 4.0, 0.05)
             self.next_watch = time.monotonic() + self.watch_period
+            # Started by run_node once the node is built (LoopThread).
             self.loop = LoopThread(self, self.values, self._realtime_cycle)
-            self.scheduling = self.loop.start()
+            self.scheduling = RealtimeStatus()
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -319,7 +321,7 @@ class ControllerNode(Node):
             self._publish_zero(stamp)
 
     def _realtime_cycle(self) -> None:
-        """The loop thread: answer every state that has arrived, watch the inputs."""
+        """Answer every state that has arrived and watch the inputs (the loop thread)."""
         reader = self.state_reader
         assert reader is not None
         reader.wait(max(0.0, self.next_watch - time.monotonic()))

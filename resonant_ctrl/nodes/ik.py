@@ -50,6 +50,7 @@ from resonant_ctrl.nodes.common import (
     SAMPLED_QOS,
     stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import arm_from, IK, trajectory_from
+from resonant_ctrl.scheduling import RealtimeStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -134,8 +135,9 @@ class IkNode(Node):
         else:
             now = time.monotonic()
             self.due = [now + period for period, _ in self.periodic]
+            # Started by run_node once the node is built (LoopThread).
             self.loop = LoopThread(self, self.values, self._realtime_cycle)
-            self.scheduling = self.loop.start()
+            self.scheduling = RealtimeStatus()
 
     def _every(self, period: float, task: Any) -> None:
         """Run ``task`` every ``period``: an executor timer (lockstep) or the loop thread's."""
@@ -145,7 +147,7 @@ class IkNode(Node):
             self.periodic.append((period, task))
 
     def _realtime_cycle(self) -> None:
-        """The loop thread: every reference that has arrived, then the periodic tasks due."""
+        """Take every reference that has arrived, then run the tasks due (the loop thread)."""
         reader = self.reference_reader
         assert reader is not None
         due = self.due

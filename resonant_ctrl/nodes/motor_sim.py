@@ -52,6 +52,7 @@ from resonant_ctrl.nodes.common import (
     enter_realtime_scheduling, JOINT_NAMES, LoopThread, ParameterGuard, request_stop, run_node,
     set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import MOTOR_SIM
+from resonant_ctrl.scheduling import RealtimeStatus
 from resonant_ctrl.sim.wallclock import WallClockPlant
 from resonant_ctrl.status import format_finished, format_progress
 from rosgraph_msgs.msg import Clock
@@ -128,8 +129,9 @@ class MotorSimNode(Node):
         if self.lockstep:
             self.scheduling = enter_realtime_scheduling(self, self.values)
         else:
+            # Started by run_node once the node is built (LoopThread).
             self.loop = LoopThread(self, self.values, self._realtime_cycle)
-            self.scheduling = self.loop.start()
+            self.scheduling = RealtimeStatus()
 
     def motors_positions(self) -> list[float]:
         """Return the measured joint angles [rad]."""

@@ -124,6 +124,7 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
                      (setpoint[2] - previous_setpoint[2]) / dt))
         previous_setpoint = setpoint
         if k in schedule:
+            assert isinstance(bank, ControllerBank)
             bank = bank.retuned(schedule[k])
         u = bank.update(setpoint, measured, velocity)
         out['ref'][k] = state.position

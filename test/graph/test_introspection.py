@@ -16,8 +16,10 @@ import re
 import signal
 
 from support.probes import SCRIPT as PROBES
-from support.ros import domain_id, processes, Process, python, start_run, stop, wait_for_line
+from support.ros import domain_id, Process, processes, python, start_run, stop, wait_for_line
 
+#: The stale-input events of the logs (controller, motor_sim).
+STALE = re.compile(r'setpoints stale|joint states stale|no valid \S*motor_commands')
 #: A generous deadline for one call on a loaded 2-core machine [s] (not a timing target).
 CALL_DEADLINE = 60.0
 
@@ -44,7 +46,7 @@ def test_services_answer_and_the_loop_holds_while_tools_look(tmp_path):
     output = ''.join(lines)
     assert code == 0, output[-5000:]
     assert '[run] realtime tracking within its model' in output, output[-3000:]
-    assert not re.search(r'stale|no valid \S*motor_commands', output), output[-5000:]
+    assert not STALE.search(output), output[-5000:]
     report = json.loads((tmp_path / 'realtime_report' / 'report.json').read_text())
     assert all(loop['max_error_mm'] <= 0.05 for loop in report['table']['loops'][1:])
     calls = json.loads((tmp_path / 'params.json').read_text())

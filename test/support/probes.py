@@ -14,11 +14,11 @@ deserialised in a Python callback. ``params`` is ``ros2 param get/set/list/descr
 ``ros2 service call NODE/reset`` (``--reset``: it restarts the controllers from zero): each round
 is a new participant (as the command line without its daemon), which waits for the node's
 services, then calls each once and times the answer; the set writes the value it has just
-read, so the run is not re-tuned. A call still open when the probe is stopped is not counted. ``churn`` is a
-participant that joins and leaves every period, with a node, a subscription of the topic and
-a parameter client. ``echo`` is ``ros2 topic echo /diagnostics``. Each probe runs until SIGINT
-or SIGTERM, then writes its figures as JSON to ``--out`` and prints ``PROBE DONE``. It prints
-``PROBE READY`` once it runs (``hz``, ``echo``: once a publisher is matched).
+read, so the run is not re-tuned. A call still open when the probe is stopped is not counted.
+``churn`` is a participant that joins and leaves every period, with a node, a subscription of
+the topic and a parameter client. ``echo`` is ``ros2 topic echo /diagnostics``. Each probe runs
+until SIGINT or SIGTERM, then writes its figures as JSON to ``--out`` and prints ``PROBE
+DONE``. It prints ``PROBE READY`` once it runs (``hz``, ``echo``: once a publisher is matched).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def _init() -> Any:
 
 
 def _tool_qos(node: Any, topic: str) -> Any:
-    """The QoS ``ros2 topic hz/echo`` choose: best effort if any publisher offers it."""
+    """Return the QoS ``ros2 topic hz/echo`` choose: best effort if a publisher offers it."""
     from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                            qos_profile_sensor_data)
     infos = node.get_publishers_info_by_topic(topic)

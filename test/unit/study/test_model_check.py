@@ -36,7 +36,7 @@ def test_the_delay_is_clamped_below_a_period_and_the_factor_checked(config):
 
 
 def _retune(config, t0_ns, loops_in, **changes):
-    """A re-design ``loops_in`` periods after ``t0_ns``, the step it takes effect at."""
+    """Return a re-design ``loops_in`` periods after ``t0_ns`` and the step it acts from."""
     from resonant_ctrl.analysis.designs import Design
     values = dict(config.values('controller'))
     values.update(changes)
