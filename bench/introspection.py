@@ -76,6 +76,13 @@ VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
                 for a in ('-p', f'{node}:rt_threads:=loop')]
                + [a for node in ('trajectory', 'ik')
                   for a in ('-p', f'{node}:rt_priority:=0', '-p', f'{node}:nice:=-10')]),
+    'loop-nice': ('rt_threads loop in controller and motor_sim (their other threads nice -10); '
+                  'trajectory and ik on normal scheduling at nice -10: FIFO only where a '
+                  'cycle waits', {},
+                  [a for node in ('controller', 'motor_sim')
+                   for a in ('-p', f'{node}:rt_threads:=loop', '-p', f'{node}:nice:=-10')]
+                  + [a for node in ('trajectory', 'ik')
+                     for a in ('-p', f'{node}:rt_priority:=0', '-p', f'{node}:nice:=-10')]),
     'no-fifo': ('normal scheduling in every node (rt_priority 0)', {},
                 [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
                  for a in ('-p', f'{node}:rt_priority:=0')]),
