@@ -339,6 +339,15 @@ class LoopThread:
             self.thread.join(timeout)
 
 
+def release(loop: LoopThread | None, *readers: TakenSubscription | None) -> None:
+    """Stop a node's loop thread (if any), then destroy its readers: what destroy_node does."""
+    if loop is not None:
+        loop.stop()
+    for reader in readers:
+        if reader is not None:
+            reader.destroy()
+
+
 class _Stop:
     """Set by a signal or a node that has finished: :func:`run_node` stops spinning."""
 

@@ -56,8 +56,7 @@ from resonant_ctrl.monitoring import DropCounter, joint_positions, joint_problem
 from resonant_ctrl.nodes.common import (
     declare_parameters, DESIGNS_QOS, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
     enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, rclpy_qos,
-    run_node,
-    set_stamp, stamp_to_ns, stream_qos, TakenSubscription)
+    release, run_node, set_stamp, stamp_to_ns, stream_qos, TakenSubscription)
 from resonant_ctrl.params import command_indices, CONTROLLER, JOINTS
 from resonant_ctrl.scheduling import RealtimeStatus
 from resonant_ctrl.timing import LoopStatistics
@@ -437,11 +436,7 @@ class ControllerNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the loop thread, destroy the readers, then this node."""
-        if self.loop is not None:
-            self.loop.stop()
-        for reader in (self.setpoint_reader, self.state_reader):
-            if reader is not None:
-                reader.destroy()
+        release(self.loop, self.setpoint_reader, self.state_reader)
         self.setpoint_reader = self.state_reader = None
         super().destroy_node()
 

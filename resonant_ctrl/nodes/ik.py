@@ -46,9 +46,8 @@ from resonant_ctrl.monitoring import (
     DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, run_node,
-    SAMPLED_QOS,
-    stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
+    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, release,
+    run_node, SAMPLED_QOS, stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import arm_from, IK, trajectory_from
 from resonant_ctrl.scheduling import RealtimeStatus
 from sensor_msgs.msg import JointState
@@ -325,11 +324,7 @@ class IkNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the loop thread, destroy the readers, then this node."""
-        if self.loop is not None:
-            self.loop.stop()
-        for reader in (self.sampler, self.reference_reader):
-            if reader is not None:
-                reader.destroy()
+        release(self.loop, self.sampler, self.reference_reader)
         self.sampler = self.reference_reader = None
         super().destroy_node()
 

@@ -49,8 +49,8 @@ from resonant_ctrl.monitoring import (
     command_problem, command_voltages, DropCounter, Freshness, StampGate)
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, JOINT_NAMES, LoopThread, ParameterGuard, request_stop, run_node,
-    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
+    enter_realtime_scheduling, JOINT_NAMES, LoopThread, ParameterGuard, release, request_stop,
+    run_node, set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import MOTOR_SIM
 from resonant_ctrl.scheduling import RealtimeStatus
 from resonant_ctrl.sim.wallclock import WallClockPlant
@@ -352,11 +352,8 @@ class MotorSimNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the loop thread, then destroy the command reader and this node."""
-        if self.loop is not None:
-            self.loop.stop()
-        if self.command_reader is not None:
-            self.command_reader.destroy()
-            self.command_reader = None
+        release(self.loop, self.command_reader)
+        self.command_reader = None
         super().destroy_node()
 
     def _publish_diagnostics(self) -> None:
