@@ -14,14 +14,12 @@ happened (the open part of issue 18: docs/performance.md), fail and name it. Tim
 
 import json
 import os
-import re
 import signal
 
 from support.probes import SCRIPT as PROBES
 from support.ros import domain_id, Process, processes, python, start_run, stop, wait_for_line
+from support.verdict import check_realtime_verdict
 
-#: The stale-input events of the logs (controller, motor_sim).
-STALE = re.compile(r'setpoints stale|joint states stale|no valid \S*motor_commands')
 #: A generous deadline for one call on a loaded 2-core machine [s] (not a timing target).
 CALL_DEADLINE = 60.0
 
@@ -46,16 +44,13 @@ def test_services_answer_and_the_loop_holds_while_tools_look(tmp_path):
         code = run.wait(timeout=300)
         lines += run.stdout.readlines()
     output = ''.join(lines)
-    if code == 0:
-        assert '[run] realtime tracking within its model' in output, output[-3000:]
-        assert not STALE.search(output), output[-5000:]
-        report = json.loads((tmp_path / 'realtime_report' / 'report.json').read_text())
-        assert all(loop['max_error_mm'] <= 0.05 for loop in report['table']['loops'][1:])
-    else:
-        # Open (docs/performance.md, issue 18): a participant joining can still push the
-        # graph's FIFO threads into the kernel's RT throttling, a 0.2-0.33 s stall. Such a
-        # run must then fail and say why, never pass with a wrong result.
-        assert '[run] FAILED' in output and STALE.search(output), output[-5000:]
+    report = tmp_path / 'realtime_report' / 'report.json'
+    loops = ([loop['max_error_mm'] for loop in json.loads(report.read_text())['table']['loops']]
+             if report.exists() else [])
+    # Open (docs/performance.md, issue 18): a participant joining can still push the graph's
+    # FIFO threads into the kernel's RT throttling, a 0.2-0.33 s stall; such a run must fail
+    # and say why, never pass with a wrong result.
+    check_realtime_verdict(code, output, loops, 0.05)
     calls = json.loads((tmp_path / 'params.json').read_text())
     assert calls['failures'] == [], calls['failures']
     for kind in ('wait', 'get', 'list', 'describe', 'set'):
