@@ -1,5 +1,7 @@
 """A realtime run's Table 1 against the closed loop of its configuration (study.model_check)."""
 
+from dataclasses import replace
+
 import pytest
 from resonant_ctrl.config.run import load_run_config
 from resonant_ctrl.study.model_check import check_tracking, REALTIME_ERROR_FACTOR
@@ -58,9 +60,9 @@ def test_a_retune_is_modelled_at_its_cycle_and_a_stall_after_it_still_fails(conf
     # The re-designed loop differs from the untuned model's: the design is what the model ran.
     assert abs(measured[1] - check_tracking(config, measured, 0.0).model_mm[1]) > 1e-6
     stalled = list(measured)
-    stalled[2] *= 50
-    assert check_tracking(config, stalled, 0.0, designs=[design],
-                          t0_ns=t0).problem().startswith('loop 3 max tip error')
+    stalled[2] *= 50  # the same model, a loop 50 times worse
+    assert replace(check, measured_mm=tuple(stalled)).problem().startswith(
+        'loop 3 max tip error')
 
 
 def test_loops_after_a_path_switch_are_left_unchecked_and_said_so(config):
