@@ -110,7 +110,9 @@ def tracking(bag: Path, loops: int) -> dict[str, Any]:
     from resonant_ctrl.cli.run import default_config
     from resonant_ctrl.study import simulate_config
     analysis = analyze(bag)
-    full = [loop for loop in analysis.table.loops if loop.complete]
+    # A short run whose recorder lost the last samples (starved: it runs at normal priority
+    # beside the FIFO graph) has no complete loop: its partial loop is reported then.
+    full = [loop for loop in analysis.table.loops if loop.complete] or list(analysis.table.loops)
     realtime_mm = [loop.max_error_mm for loop in full]
     result, period = simulate_config(default_config(), loops)
     lockstep_mm = [e * 1e3 for e in result.max_error_per_loop(period)]
