@@ -324,7 +324,9 @@ class LoopThread:
         finally:
             self._ready.set()
         try:
-            while not self._stop.is_set() and self.node.context.ok():
+            # A signal ends the loop with the executor's (run_node), so that no watchdog of
+            # the loop reports the inputs stale while the node is being stopped.
+            while not self._stop.is_set() and not _Stop.requested and self.node.context.ok():
                 self.cycle()
         except Exception:  # noqa: B902 - reported, and the process ends
             if self.node.context.ok() and not self._stop.is_set():
