@@ -64,6 +64,24 @@ def _init() -> Any:
     return context
 
 
+def _participant(name: str) -> tuple[Any, Any, Any]:
+    """Return a new context (a participant of its own), a node in it and its executor."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    context = _init()
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    return context, node, executor
+
+
+def _leave(context: Any, node: Any, executor: Any) -> None:
+    """Destroy the node and leave: the participant goes."""
+    node.destroy_node()
+    executor.shutdown()
+    context.try_shutdown()
+
+
 def _tool_qos(node: Any, topic: str) -> Any:
     """Return the QoS ``ros2 topic hz/echo`` choose: best effort if a publisher offers it."""
     from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
@@ -88,14 +106,9 @@ def _wait_publishers(node: Any, executor: Any, topic: str, timeout: float) -> bo
 
 
 def _subscribe_and_count(args: argparse.Namespace, on_message: Callable[[Any], None]) -> int:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from resonant_ctrl.nodes.mcap_logger import message_class
 
-    context = _init()
-    node = rclpy.create_node(f'probe_{args.command}', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    context, node, executor = _participant(f'probe_{args.command}')
     found = _wait_publishers(node, executor, args.topic, args.timeout)
     received = {'count': 0, 'first': None, 'last': None}
     if found:
@@ -115,8 +128,7 @@ def _subscribe_and_count(args: argparse.Namespace, on_message: Callable[[Any], N
     span = (received['last'] or 0.0) - (received['first'] or 0.0)
     result = {'topic': args.topic, 'matched': found, 'received': received['count'],
               'rate_hz': (received['count'] - 1) / span if span > 0 else 0.0}
-    node.destroy_node()
-    context.try_shutdown()
+    _leave(context, node, executor)
     _write(args.out, result)
     return 0 if found else 1
 
@@ -135,21 +147,14 @@ def _hz(args: argparse.Namespace) -> int:
 
 
 def _echo(args: argparse.Namespace) -> int:
-    def on_message(msg: Any) -> None:
-        from rosidl_runtime_py import message_to_yaml  # noqa: F401 - if present, as echo
-        message_to_yaml(msg)
-
-    try:
-        import rosidl_runtime_py  # noqa: F401
+    try:  # what ros2 topic echo does with each message, where the package is installed
+        from rosidl_runtime_py import message_to_yaml as render
     except ImportError:
-        def on_message(msg: Any) -> None:  # noqa: F811 - the same work without the package
-            repr(msg)
-    return _subscribe_and_count(args, on_message)
+        render = repr
+    return _subscribe_and_count(args, render)
 
 
 def _params(args: argparse.Namespace) -> int:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter, parameter_value_to_python
     from rclpy.parameter_client import AsyncParameterClient
     from std_srvs.srv import Trigger
@@ -162,10 +167,7 @@ def _params(args: argparse.Namespace) -> int:
     rounds = 0
     while not _Stop.requested:
         round_start = time.monotonic()
-        context = _init()
-        node = rclpy.create_node(f'probe_params_{rounds}', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+        context, node, executor = _participant(f'probe_params_{rounds}')
         client = AsyncParameterClient(node, args.node)
         reset = node.create_client(Trigger, f'{args.node}/reset')
 
@@ -207,9 +209,7 @@ def _params(args: argparse.Namespace) -> int:
                     failures.append(f'round {rounds}: set refused: {answer.results[0].reason}')
             if args.reset:
                 timed('reset', lambda: reset.call_async(Trigger.Request()))
-        node.destroy_node()
-        executor.shutdown()
-        context.try_shutdown()
+        _leave(context, node, executor)
         rounds += 1
         remaining = args.period - (time.monotonic() - round_start)
         end = time.monotonic() + max(0.0, remaining)
@@ -226,8 +226,6 @@ def _params(args: argparse.Namespace) -> int:
 
 
 def _churn(args: argparse.Namespace) -> int:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import JointState
@@ -237,18 +235,13 @@ def _churn(args: argparse.Namespace) -> int:
     joins = 0
     while not _Stop.requested:
         start = time.monotonic()
-        context = _init()
-        node = rclpy.create_node(f'probe_churn_{joins}', context=context)
+        context, node, executor = _participant(f'probe_churn_{joins}')
         node.create_subscription(JointState, args.topic, lambda _: None,
                                  qos_profile_sensor_data)
         AsyncParameterClient(node, args.node)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
         while not _Stop.requested and time.monotonic() - start < args.period / 2:
             executor.spin_once(timeout_sec=0.05)
-        node.destroy_node()
-        executor.shutdown()
-        context.try_shutdown()
+        _leave(context, node, executor)
         joins += 1
         while not _Stop.requested and time.monotonic() - start < args.period:
             time.sleep(0.05)
