@@ -34,6 +34,8 @@ from typing import Any
 import benchlib
 from benchlib import figure
 
+from resonant_ctrl.status import before_finished, STALE_INPUT
+
 ROOT = Path(__file__).resolve().parents[1]
 PROBES = str(ROOT / 'test' / 'support' / 'probes.py')
 RESONANT_CTRL = str(Path(sys.executable).parent / 'resonant-ctrl')
@@ -43,6 +45,9 @@ PAPER_LOOP2_MM = 0.013606
 GAP_TARGET_S = 0.005
 #: Every service call must answer within this [s].
 ANSWER_TARGET_S = 1.0
+
+#: The environment of the tools' processes (``--tools-env``): what a user's shell would set.
+TOOLS_ENV: dict[str, str] = {}
 
 #: name: (what it changes, environment of the run, -p overrides of the run).
 VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
@@ -83,18 +88,21 @@ VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
                    for a in ('-p', f'{node}:rt_threads:=loop', '-p', f'{node}:nice:=-10')]
                   + [a for node in ('trajectory', 'ik')
                      for a in ('-p', f'{node}:rt_priority:=0', '-p', f'{node}:nice:=-10')]),
+    'nice-20': ('normal scheduling at nice -20 in every node (rt_priority 0): no FIFO, so no '
+                'fair-server window preempting the loop', {},
+                [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
+                 for a in ('-p', f'{node}:rt_priority:=0', '-p', f'{node}:nice:=-20')]),
     'no-fifo': ('normal scheduling in every node (rt_priority 0)', {},
                 [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
                  for a in ('-p', f'{node}:rt_priority:=0')]),
 }
 
-_STALE = re.compile(r'setpoints stale|joint states stale|no valid \S*motor_commands')
 _GAP = re.compile(r'max_command_gap=([0-9.]+) ms')
 _LAG = re.compile(r'max_lag=([0-9.]+) ms')
 
 
 def _probe(kind: str, out: Path, domain: int, log: Path, extra: list[str]) -> subprocess.Popen:
-    env = benchlib.ros_env(domain)
+    env = benchlib.ros_env(domain, **TOOLS_ENV)
     return subprocess.Popen([sys.executable, PROBES, kind, '--out', str(out), *extra],
                             stdout=open(log, 'w'), stderr=subprocess.STDOUT, env=env,
                             start_new_session=True)
@@ -126,8 +134,11 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
     probes: dict[str, subprocess.Popen] = {}
     assert run.stdout is not None
     stopped = False
+    log = open(log_path, 'w', encoding='utf-8')  # written as it comes: a stall can be watched
     for line in run.stdout:
         lines.append(line)
+        log.write(line)
+        log.flush()
         if not probes and 'the loop is closed' in line:
             for kind in tools:
                 args = {'params': ['--period', '2.0'], 'churn': ['--period', '1.0']}.get(kind, [])
@@ -139,7 +150,7 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
             stopped = True
     code = run.wait()
     wall = time.monotonic() - started
-    log_path.write_text(''.join(lines), encoding='utf-8')
+    log.close()
     if not stopped:
         stop_probes(probes)
     results: dict[str, Any] = {}
@@ -168,7 +179,7 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
         'loop2_max_mm': max(loop_errors[1:]) if len(loop_errors) > 1 else None,
         'max_command_gap_s': float(gap.group(1)) * 1e-3 if gap else None,
         'max_lag_s': float(lag.group(1)) * 1e-3 if lag else None,
-        'stale_events': len(_STALE.findall(text)),
+        'stale_events': len(STALE_INPUT.findall(before_finished(text))),
         'service_calls': len(answers) + (unanswered or 0),
         'service_unanswered': unanswered,
         'service_answer_max_s': max(answers) if answers else None,
@@ -214,7 +225,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--tools', default='hz,params,churn,echo')
     parser.add_argument('--variant', action='append', choices=sorted(VARIANTS))
     parser.add_argument('--keep', default=None, help='keep the bags and logs in this folder')
+    parser.add_argument('--tools-env', action='append', default=[], metavar='NAME=VALUE',
+                        help="set this in the tools' environment (e.g. "
+                             'FASTDDS_BUILTIN_TRANSPORTS=UDPv4)')
     args = parser.parse_args(argv)
+    TOOLS_ENV.update(item.split('=', 1) for item in args.tools_env)
     variants = args.variant or ['default']
     tools = [t for t in args.tools.split(',') if t]
     domain = benchlib.domain('introspection')

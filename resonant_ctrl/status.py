@@ -27,6 +27,9 @@ RECORDING_FAILED = re.compile(r'\brecording failed: (.*)')
 RECORDED_EVERY_STEP = re.compile(r'\brecorded every step: (.*)')
 
 #: The kinds of :class:`Status`, in the order :func:`parse_status` tries them.
+#: An input of the loop went stale (controller: setpoints or states; simulator: commands).
+STALE_INPUT = re.compile(r'setpoints stale|joint states stale|no valid \S*motor_commands')
+
 KINDS = ('progress', 'finished', 'recording_failed', 'recorded_every_step', 'scheduling')
 
 
@@ -193,3 +196,14 @@ def parse_status(line: str) -> Status | None:
     if match:
         return Status('scheduling', text=match.group(1))
     return None
+
+
+def before_finished(output: str) -> str:
+    """
+    Return the part of a run's combined output logged before the simulator's finished line.
+
+    When the path ends the trajectory stops publishing, and the controller may report its
+    setpoints stale before it is stopped: the graph ending, not a stall of the loop.
+    """
+    end = FINISHED.search(output)
+    return output[:end.start()] if end else output

@@ -1,11 +1,12 @@
 """
 What a realtime run's result must say: tracked within bounds, or failed and named the cause.
 
-A realtime graph on a shared 2-core VM can still stall (docs/performance.md, "Realtime with
-the ROS tools beside it": the kernel's RT throttling). How often is a benchmark's figure
+A realtime graph can still stall for 0.2-0.33 s while tools join it (docs/performance.md,
+"Realtime with the ROS tools beside it"; the mechanism is open). How often is a benchmark's figure
 (``bench/introspection.py``, ``bench/realtime_loop.py``); what a test checks is the
 correctness of the verdict: a run that exits 0 tracked (every loop >= 2 within ``bound_mm``,
-no stale input), and a run that did not track exits non-zero and says why.
+no stale input before the simulator finished), and a run that did not track exits non-zero
+and says why.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from __future__ import annotations
 import re
 from typing import Sequence
 
-#: The stale-input events of the logs (controller, motor_sim).
-STALE = re.compile(r'setpoints stale|joint states stale|no valid \S*motor_commands')
+from resonant_ctrl.status import before_finished, STALE_INPUT
+
 #: What ``resonant-ctrl run`` prints when a realtime run did not do its job.
 FAILED = re.compile(r'\[run\] FAILED: the (realtime loop did not track|simulated arm did not '
                     r'keep the wall clock)|the run did not keep the wall clock')
@@ -29,7 +30,7 @@ def check_realtime_verdict(code: int, output: str, loops_mm: Sequence[float],
     """
     if code == 0:
         assert '[run] realtime tracking within its model' in output, output[-3000:]
-        assert not STALE.search(output), output[-5000:]
+        assert not STALE_INPUT.search(before_finished(output)), output[-5000:]
         assert max(loops_mm[1:]) <= bound_mm, (loops_mm, output[-3000:])
         return True
     assert FAILED.search(output), output[-5000:]
