@@ -36,7 +36,7 @@ import schema
 
 #: Scripts of bench/ that are not benchmarks of their own (see the module docstring).
 HELPERS = frozenset({'benchlib.py', 'schema.py', 'smoke.py', 'run_all.py', 'pingpong.py',
-                     'flood.py', 'probe_motor_sim.py'})
+                     'flood.py', 'probe_motor_sim.py', 'stall_watch.py'})
 #: The ROS domains the smoke run leases one of (test/support/ros.py: 150..189; bench: 210 up).
 DOMAINS = (190, 199)
 #: Seconds a benchmark may take here before it is stopped (they take 1 to 30).
