@@ -75,9 +75,13 @@ def domain(name: str) -> int:
     return value
 
 
-def ros_env(domain_id: int, **extra: str) -> dict[str, str]:
-    """Return the environment of a ROS process in ``domain_id``, discovering this host only."""
-    return node_environment(domain_id, isolated=True, **extra)
+def ros_env(domain_id: int, tool: bool = False, **extra: str) -> dict[str, str]:
+    """
+    Return the environment of a ROS process in ``domain_id``, discovering this host only.
+
+    ``tool``: a user's tool beside the graph (rmw's default transports), not a graph process.
+    """
+    return node_environment(domain_id, isolated=True, graph=not tool, **extra)
 
 
 # -- figures ------------------------------------------------------------------------------

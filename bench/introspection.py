@@ -54,6 +54,11 @@ VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
     'default': ('the defaults', {}, []),
     'udp-only': ('FASTDDS_BUILTIN_TRANSPORTS=UDPv4 for the graph (not for the tools)',
                  {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}, []),
+    'shared-memory': ('rmw_fastrtps\'s own transports for the graph (shared memory and UDPv4), '
+                      'as before resonant_ctrl/graph/transport.py', {
+                          'FASTDDS_DEFAULT_PROFILES_FILE': str(ROOT / 'bench'
+                                                               / 'fastdds_rmw_defaults.xml')},
+                      []),
     'shm-only': ('FASTDDS_BUILTIN_TRANSPORTS=SHM for the graph', {
         'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'}, []),
     'loop-threads': ('rt_threads loop in every node: FIFO for the loop thread and the user-data '
@@ -102,7 +107,7 @@ _LAG = re.compile(r'max_lag=([0-9.]+) ms')
 
 
 def _probe(kind: str, out: Path, domain: int, log: Path, extra: list[str]) -> subprocess.Popen:
-    env = benchlib.ros_env(domain, **TOOLS_ENV)
+    env = benchlib.ros_env(domain, tool=True, **TOOLS_ENV)
     return subprocess.Popen([sys.executable, PROBES, kind, '--out', str(out), *extra],
                             stdout=open(log, 'w'), stderr=subprocess.STDOUT, env=env,
                             start_new_session=True)

@@ -76,7 +76,9 @@ def _graph(context, *args, **kwargs):
                                                    else STOP_TIMEOUT),
                                additional_env={
                                    key: launch.env[key] for key in (
-                                       'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+                                       'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                       'FASTDDS_DEFAULT_PROFILES_FILE',
+                                       'FASTDDS_BUILTIN_TRANSPORTS') if key in launch.env})
              for launch in plan.nodes}
     stop = RegisterEventHandler(OnProcessExit(target_action=nodes['motor_sim'],
                                               on_exit=[EmitEvent(event=Shutdown(

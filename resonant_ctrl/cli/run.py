@@ -35,6 +35,7 @@ from resonant_ctrl.config import parse_overrides
 from resonant_ctrl.config.run import RunConfig
 from resonant_ctrl.graph import GraphPlan, plan_graph, Supervisor
 from resonant_ctrl.graph.plan import SKIPPABLE_NODES
+from resonant_ctrl.graph.transport import describe_transport
 from resonant_ctrl.params import MODES
 
 
@@ -111,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         print(f'[run] {args.mode}, {args.loops or "unlimited"} loops of {plan.period:.6f} s '
               f'({plan.duration:.3f} s), config {config}, ROS_DOMAIN_ID='
               f'{plan.nodes[0].env.get("ROS_DOMAIN_ID", "0")}, discovery '
-              f'{plan.nodes[0].env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")}'
+              f'{describe_transport(plan.nodes[0].env)}'
               + (f', namespace {plan.namespace}' if plan.namespace != '/' else '')
               + (f', not starting {", ".join(args.skip)}' if args.skip else '')
               + (f', recording to {args.bag}' if args.bag else ''))

@@ -12,11 +12,14 @@ from pathlib import Path
 import sys
 from typing import Mapping
 
+from resonant_ctrl.graph.transport import graph_transport
+
 __all__ = ['node_environment']
 
 
 def node_environment(domain_id: int | None, *, isolated: bool = False,
-                     base: Mapping[str, str] | None = None, **extra: str) -> dict[str, str]:
+                     base: Mapping[str, str] | None = None, graph: bool = True,
+                     **extra: str) -> dict[str, str]:
     """
     Return the environment of a node process.
 
@@ -31,6 +34,11 @@ def node_environment(domain_id: int | None, *, isolated: bool = False,
         chose otherwise.
     base
         The environment to start from (default: this process's ``os.environ``).
+    graph
+        A process of the graph: UDPv4 only, no shared-memory transport
+        (:mod:`resonant_ctrl.graph.transport` says why). False for a tool beside the graph
+        (the tests' and benchmarks' probes), which keeps rmw_fastrtps's defaults as a user's
+        ``ros2`` command does.
     **extra
         Variables set last, over everything else.
 
@@ -50,6 +58,8 @@ def node_environment(domain_id: int | None, *, isolated: bool = False,
         env.pop('ROS_STATIC_PEERS', None)
     else:
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if graph:
+        env.update(graph_transport(env))
     prefix = sys.prefix
     if Path(prefix, 'share', 'rclpy').is_dir():  # ROS 2 from PyPI wheels in this environment
         paths = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]

@@ -32,9 +32,10 @@ def test_services_answer_and_the_loop_holds_while_tools_look(tmp_path):
     with processes() as started:
         params = Process(python(PROBES, 'params', '--node', '/controller', '--period', '2.0',
                                 '--timeout', str(CALL_DEADLINE), '--out',
-                                str(tmp_path / 'params.json')), domain, tmp_path, 'params')
+                                str(tmp_path / 'params.json')), domain, tmp_path, 'params',
+                         tool=True)
         echo = Process(python(PROBES, 'echo', '--out', str(tmp_path / 'echo.json')), domain,
-                       tmp_path, 'echo')
+                       tmp_path, 'echo', tool=True)
         started += [params, echo]
         lines += wait_for_line(run, '] finished:', timeout=240.0)
         for probe in (params, echo):

@@ -120,9 +120,13 @@ def ros_domain() -> Iterator[int]:
         yield domain
 
 
-def ros_env(domain: int) -> dict[str, str]:
-    """Return the environment of a ROS process in ``domain``, on this host only."""
-    return node_environment(domain, isolated=True, MPLBACKEND='Agg')
+def ros_env(domain: int, tool: bool = False) -> dict[str, str]:
+    """
+    Return the environment of a ROS process in ``domain``, on this host only.
+
+    ``tool``: a user's tool beside the graph (a probe), with rmw's default transports.
+    """
+    return node_environment(domain, isolated=True, graph=not tool, MPLBACKEND='Agg')
 
 
 def python(*args: str) -> list[str]:
@@ -208,12 +212,12 @@ class Process:
     """A started process with its output in ``<log_dir>/<name>.log``."""
 
     def __init__(self, args: list[str], domain: int, log_dir: Path, name: str,
-                 cwd: Path | None = None) -> None:
-        """Start ``args`` on ``domain``; stdout and stderr go to the log file."""
+                 cwd: Path | None = None, tool: bool = False) -> None:
+        """Start ``args`` on ``domain`` (a ``tool`` beside the graph: :func:`ros_env`)."""
         self.name = name
         self.log = Path(log_dir) / f'{name}.log'
         self._out = open(self.log, 'wb')
-        self.popen = subprocess.Popen(args, env=ros_env(domain), stdout=self._out,
+        self.popen = subprocess.Popen(args, env=ros_env(domain, tool), stdout=self._out,
                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                       cwd=str(cwd or ROOT), start_new_session=True)
 
