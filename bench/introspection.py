@@ -52,15 +52,11 @@ TOOLS_ENV: dict[str, str] = {}
 #: name: (what it changes, environment of the run, -p overrides of the run).
 VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
     'default': ('the defaults', {}, []),
-    'udp-only': ('FASTDDS_BUILTIN_TRANSPORTS=UDPv4 for the graph (not for the tools)',
-                 {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}, []),
-    'shared-memory': ('rmw_fastrtps\'s own transports for the graph (shared memory and UDPv4), '
+    'shared-memory': ("rmw_fastrtps's own transports for the graph (shared memory and UDPv4), "
                       'as before resonant_ctrl/graph/transport.py', {
                           'FASTDDS_DEFAULT_PROFILES_FILE': str(ROOT / 'bench'
                                                                / 'fastdds_rmw_defaults.xml')},
                       []),
-    'shm-only': ('FASTDDS_BUILTIN_TRANSPORTS=SHM for the graph', {
-        'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'}, []),
     'loop-threads': ('rt_threads loop in every node: FIFO for the loop thread and the user-data '
                      'receive threads only', {},
                      [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
@@ -71,10 +67,6 @@ VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
                                for a in ('-p', f'{node}:rt_threads:=loop')]
                               + [a for node in ('trajectory', 'ik')
                                  for a in ('-p', f'{node}:rt_priority:=0')]),
-    'loop-threads-udp': ('rt_threads loop in every node, and UDPv4 only for the graph',
-                         {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'},
-                         [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
-                          for a in ('-p', f'{node}:rt_threads:=loop')]),
     'loop-others': ('rt_threads loop; the other threads SCHED_FIFO 10 below (rt_priority_others)',
                     {}, [a for node, prio in (('trajectory', 10), ('ik', 10), ('controller', 40),
                                               ('motor_sim', 40))
@@ -175,7 +167,9 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
     gap = _GAP.search(text)
     lag = _LAG.search(text)
     params = results.get('params') or {}
-    answers = [t for times in (params.get('times_s') or {}).values() for t in times]
+    times = params.get('times_s') or {}
+    answers = [t for kind, ts in times.items() if kind != 'wait' for t in ts]
+    waits = times.get('wait', [])
     unanswered = sum((params.get('unanswered') or {}).values()) if params else None
     return {
         'variant': variant, 'index': index, 'exit_code': code, 'wall_s': wall,
@@ -185,9 +179,10 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
         'max_command_gap_s': float(gap.group(1)) * 1e-3 if gap else None,
         'max_lag_s': float(lag.group(1)) * 1e-3 if lag else None,
         'stale_events': len(STALE_INPUT.findall(before_finished(text))),
-        'service_calls': len(answers) + (unanswered or 0),
+        'service_calls': len(answers) + len(waits) + (unanswered or 0),
         'service_unanswered': unanswered,
         'service_answer_max_s': max(answers) if answers else None,
+        'service_discovery_max_s': max(waits) if waits else None,
         'hz_received': (results.get('hz') or {}).get('received'),
         'churn_joins': (results.get('churn') or {}).get('joins'),
         'probe_failures': params.get('failures', []),
@@ -203,6 +198,8 @@ def summarise(runs: list[dict[str, Any]], variant: str) -> list[dict[str, Any]]:
     loop2 = [r['loop2_max_mm'] for r in mine if r['loop2_max_mm'] is not None]
     gaps = [r['max_command_gap_s'] for r in mine if r['max_command_gap_s'] is not None]
     answers = [r['service_answer_max_s'] for r in mine if r['service_answer_max_s'] is not None]
+    waits = [r['service_discovery_max_s'] for r in mine
+             if r.get('service_discovery_max_s') is not None]
     calls = sum(r['service_calls'] or 0 for r in mine)
     unanswered = sum(r['service_unanswered'] or 0 for r in mine)
     prefix = f'{variant}: ' if variant != 'default' else ''
@@ -218,7 +215,10 @@ def summarise(runs: list[dict[str, Any]], variant: str) -> list[dict[str, Any]]:
         figure(f'{prefix}service calls unanswered', unanswered, 'calls', target=0,
                note=f'of {calls} calls'),
         figure(f'{prefix}slowest service answer', max(answers) if answers else None, 's',
-               target=ANSWER_TARGET_S),
+               target=ANSWER_TARGET_S, note='get, list, describe, set, once found'),
+        figure(f'{prefix}slowest discovery of the services', max(waits) if waits else None, 's',
+               target=ANSWER_TARGET_S,
+               note="a new participant finding /controller's services, as ros2 param does"),
     ]
 
 

@@ -222,7 +222,7 @@ OUTPUTS: dict[str, Output] = {
         figures=('runs failing their check or a loop >= 2 above the paper',
                  'loop >= 2 max tip error, worst run', 'longest gap of /motor_commands, worst run',
                  'stale events in the logs', 'service calls unanswered',
-                 'slowest service answer'),
+                 'slowest service answer', 'slowest discovery of the services'),
         details=('tools', 'loops', 'variants', 'runs/*/exit_code', 'runs/*/loop_max_mm',
                  'runs/*/max_command_gap_s', 'runs/*/service_calls')),
     'realtime_levers': Output(

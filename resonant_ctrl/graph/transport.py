@@ -46,7 +46,7 @@ def localhost_profile(peers: Sequence[str] = ()) -> str:
     locators = ''.join(
         f'            <locator><udpv4><address>{address}</address></udpv4></locator>\n'
         for address in addresses)
-    return f'''<?xml version="1.0" encoding="UTF-8" ?>
+    return f"""<?xml version="1.0" encoding="UTF-8" ?>
 <!-- Written by resonant_ctrl (resonant_ctrl/graph/transport.py): host-only discovery as
      rmw_fastrtps's LOCALHOST range sets it, over UDPv4 only: no shared-memory transport. -->
 <dds xmlns="http://www.eprosima.com">
@@ -71,7 +71,7 @@ def localhost_profile(peers: Sequence[str] = ()) -> str:
     </participant>
   </profiles>
 </dds>
-'''
+"""
 
 
 def _static_peers(value: str) -> list[str]:
@@ -111,8 +111,8 @@ def graph_transport(env: Mapping[str, str]) -> dict[str, str]:
         return {}
     discovery = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if discovery == 'LOCALHOST':  # rmw_fastrtps ignores FASTDDS_BUILTIN_TRANSPORTS here
-        profile = _write_profile(localhost_profile(_static_peers(env.get('ROS_STATIC_PEERS',
-                                                                          ''))))
+        peers = _static_peers(env.get('ROS_STATIC_PEERS', ''))
+        profile = _write_profile(localhost_profile(peers))
         return {'FASTDDS_DEFAULT_PROFILES_FILE': str(profile),
                 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT'}
     if discovery in ('SUBNET', 'SYSTEM_DEFAULT') and 'FASTDDS_BUILTIN_TRANSPORTS' not in env:

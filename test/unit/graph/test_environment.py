@@ -11,17 +11,18 @@ USER = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_STATIC_PEERS': '10.0.0.7
 
 
 def test_a_run_keeps_the_users_discovery_and_domain_unless_told():
-    env = node_environment(None, base=USER)
+    env = node_environment(None, base=USER, graph=False)
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     assert env['ROS_STATIC_PEERS'] == '10.0.0.7' and env['ROS_DOMAIN_ID'] == '7'
     assert env['HOME'] == '/home/u'
     assert node_environment(42, base=USER)['ROS_DOMAIN_ID'] == '42'
-    assert node_environment(None, base={})['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert node_environment(None, base={}, graph=False)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == (
+        'LOCALHOST')
     assert 'ROS_DOMAIN_ID' not in node_environment(None, base={})
 
 
 def test_isolated_processes_discover_this_host_only():
-    env = node_environment(150, isolated=True, base=USER)
+    env = node_environment(150, isolated=True, base=USER, graph=False)
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert 'ROS_STATIC_PEERS' not in env and env['ROS_DOMAIN_ID'] == '150'
 
