@@ -47,7 +47,8 @@ def test_localhost_becomes_the_profile_and_keeps_the_static_peers():
 
 
 def test_a_static_peer_that_does_not_resolve_is_refused_by_name():
-    with pytest.raises(ValueError, match=r"ROS_STATIC_PEERS: cannot resolve 'no-such-host\.invalid'"):
+    refused = r"ROS_STATIC_PEERS: cannot resolve 'no-such-host\.invalid'"
+    with pytest.raises(ValueError, match=refused):
         graph_transport({'ROS_STATIC_PEERS': 'no-such-host.invalid'})
 
 
