@@ -23,6 +23,7 @@ from rclpy.signals import SignalHandlerOptions
 from resonant_ctrl.bag import qos
 from resonant_ctrl.bag.qos import QosProfileData
 from resonant_ctrl.config import check_node_arguments
+from resonant_ctrl.graph.transport import graph_transport
 from resonant_ctrl.monitoring import JOINT_NAMES as _JOINT_NAMES
 from resonant_ctrl.params import ParamSpec, spec_table
 from resonant_ctrl.scheduling import (
@@ -405,7 +406,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     """
     Create the node, spin it until shutdown, and clean up; return the exit code.
 
-    With ``exit_process`` (the nodes' ``main``) the process ends here, by ``os._exit`` once
+    With ``exit_process`` (the nodes' ``main``) the node's participant leaves Fast DDS's
+    shared-memory transport out (:func:`resonant_ctrl.graph.transport.graph_transport`, also
+    when started by ``ros2 run``), and the process ends here, by ``os._exit`` once
     everything is closed and the output flushed: the Kilted EventsExecutor's destructor
     sometimes aborts the process after a signal ("Destroying callback manager with callbacks
     remaining", SIGABRT; measured 2 in 10 runs of the 8 signal tests of test_nodes.py, 1 in
@@ -426,6 +429,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     try:
         if name is not None and specs is not None:
             check_node_arguments(name, specs, argv)
+        if exit_process:  # the node's own process, however started (ros2 run, launch, run)
+            os.environ.update(graph_transport(os.environ))
         _Stop.requested = False
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, _on_signal)

@@ -1,5 +1,5 @@
 """
-A graph process has no shared-memory transport; a tool beside it keeps rmw's defaults.
+A node's process has no shared-memory transport; a tool beside it keeps rmw's defaults.
 
 What ``resonant_ctrl.graph.transport`` is for: Fast DDS names the receive thread of each
 transport (``dds.shm.<port>``, ``dds.udp.<port>``), so the threads of a started node say which
@@ -9,6 +9,7 @@ transports its participant has.
 from pathlib import Path
 import time
 
+from support.probes import SCRIPT as PROBES
 from support.ros import CONFIG, domain_id, Process, processes, python
 
 #: A generous deadline for a node to create its participant on a loaded machine [s].
@@ -42,11 +43,15 @@ def _wait_for_udp(process: Process) -> set[str]:
 
 def test_a_graph_node_receives_over_udp_only_and_a_tool_also_over_shared_memory(tmp_path):
     domain = domain_id()
-    node = python('-m', 'resonant_ctrl.nodes.trajectory', '--ros-args', '--params-file',
-                  str(CONFIG))  # lockstep: it waits for /clock, idle
     with processes() as started:
-        graph = Process(node, domain, tmp_path, 'graph')
-        tool = Process(node + ['-r', '__node:=tool'], domain, tmp_path, 'tool', tool=True)
+        # Started as ros2 run starts it, with a tool's environment: the node leaves the
+        # shared memory out itself. Lockstep: it waits for /clock, idle.
+        graph = Process(python('-m', 'resonant_ctrl.nodes.trajectory', '--ros-args',
+                               '--params-file', str(CONFIG)), domain, tmp_path, 'graph',
+                        tool=True)
+        # A plain rclpy subscriber, as a user's ros2 topic echo: rmw's default transports.
+        tool = Process(python(PROBES, 'echo', '--out', str(tmp_path / 'echo.json')), domain,
+                       tmp_path, 'tool', tool=True)
         started += [graph, tool]
         assert _wait_for_udp(graph) == {'udp'}, graph.output()
         assert _wait_for_udp(tool) == {'udp', 'shm'}, tool.output()

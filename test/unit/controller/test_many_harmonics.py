@@ -294,13 +294,22 @@ PREVIOUS_ETAS = {
 }
 
 
+#: How far from the recorded values a float may be [units in the last place]: the linear solve
+#: goes through OpenBLAS, whose kernel depends on the CPU (DYNAMIC_ARCH); measured 1 ULP on
+#: one of 22 numbers between two machines.
+MAX_ULP = 2
+
+
 @pytest.mark.parametrize('harmonics', [1, 2])
-def test_one_and_two_pairs_are_bit_identical_to_the_previous_implementation(
+def test_one_and_two_pairs_are_the_previous_implementation_to_rounding(
         designs, discretes, harmonics):
-    assert designs[harmonics].etas.values == PREVIOUS_ETAS[harmonics]
-    sections = tuple((s.b0, s.b1, s.b2, s.a1, s.a2) for s in discretes[harmonics].sections)
-    assert sections == PREVIOUS[harmonics]
-    assert default_tracking_gain(discretes[harmonics]) == PREVIOUS_GAIN[harmonics]
+    np.testing.assert_array_max_ulp(np.array(designs[harmonics].etas.values),
+                                    np.array(PREVIOUS_ETAS[harmonics]), maxulp=MAX_ULP)
+    sections = [(s.b0, s.b1, s.b2, s.a1, s.a2) for s in discretes[harmonics].sections]
+    np.testing.assert_array_max_ulp(np.array(sections), np.array(PREVIOUS[harmonics]),
+                                    maxulp=MAX_ULP)
+    np.testing.assert_array_max_ulp(default_tracking_gain(discretes[harmonics]),
+                                    PREVIOUS_GAIN[harmonics], maxulp=MAX_ULP)
 
 
 def test_the_cascade_of_one_and_two_pairs_is_the_same_controller(designs, discretes):
