@@ -58,8 +58,6 @@ def node_environment(domain_id: int | None, *, isolated: bool = False,
         env.pop('ROS_STATIC_PEERS', None)
     else:
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if graph:
-        env.update(graph_transport(env))
     prefix = sys.prefix
     if Path(prefix, 'share', 'rclpy').is_dir():  # ROS 2 from PyPI wheels in this environment
         paths = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
@@ -69,4 +67,6 @@ def node_environment(domain_id: int | None, *, isolated: bool = False,
     env['RCUTILS_COLORIZED_OUTPUT'] = '0'
     env.setdefault('RCUTILS_CONSOLE_OUTPUT_FORMAT', '[{severity}] {message}')
     env.update(extra)
+    if graph:  # after extra: the discovery range and transport it may set decide
+        env.update(graph_transport(env))
     return env

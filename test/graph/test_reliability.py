@@ -1073,15 +1073,22 @@ def test_lockstep_run_stops_the_graph_when_the_recorder_never_has_every_step(
 
 def test_node_environment_keeps_discovery_on_this_host_by_default(monkeypatch):
     from resonant_ctrl.graph.plan import node_environment
+    from resonant_ctrl.graph.transport import describe_transport
     monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
     monkeypatch.delenv('ROS_DOMAIN_ID', raising=False)
+    monkeypatch.delenv('FASTDDS_DEFAULT_PROFILES_FILE', raising=False)
+    monkeypatch.delenv('FASTDDS_BUILTIN_TRANSPORTS', raising=False)
     env = node_environment(42)
-    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_DOMAIN_ID'] == '42'
+    # LOCALHOST, written as the graph's own Fast DDS profile (resonant_ctrl.graph.transport)
+    assert describe_transport(env) == 'LOCALHOST (UDPv4, no shared memory)'
+    assert env['ROS_DOMAIN_ID'] == '42'
+    assert node_environment(42, graph=False)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert 'ROS_DOMAIN_ID' not in node_environment(None)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
     monkeypatch.setenv('ROS_DOMAIN_ID', '7')
     env = node_environment(None)
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET' and env['ROS_DOMAIN_ID'] == '7'
+    assert env['FASTDDS_BUILTIN_TRANSPORTS'] == 'UDPv4'
     launch = (ROOT / 'launch' / 'tracking.launch.py').read_text()
     assert "SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE'" in launch
     assert "default_value='LOCALHOST'" in launch

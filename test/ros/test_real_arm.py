@@ -82,8 +82,13 @@ ROBOT = textwrap.dedent("""
     for k in range(ahead):
         setpoints.publish(setpoint(k))
     sent = []
-    for k in range(cycles * 10):
-        if len(commands) >= cycles:
+    # Until ik's /tip/actual has reached us too: its writer may match this reader after the
+    # first states (discovery is not symmetric), and it samples the states at 100 Hz.
+    deadline = time.monotonic() + 60.0
+    k = -1
+    while time.monotonic() < deadline:
+        k += 1
+        if len(commands) >= cycles and tips:
             break
         setpoints.publish(setpoint(k + ahead))
         state = JointState()
