@@ -41,6 +41,8 @@ class Design:
     values: dict[str, Any]
     #: When the recorder received it [ns].
     log_ns: int
+    #: The controller's ``~/reset``: the same design, its states started again from zero.
+    reset: bool = False
 
 
 def recorded_designs(run: RunData) -> list[Design]:
@@ -61,7 +63,7 @@ def recorded_designs(run: RunData) -> list[Design]:
             design = Design(what=str(data['what']),
                             after_stamp_ns=None if after is None else int(after),
                             omega0=float(data['omega0']), values=dict(data['values']),
-                            log_ns=int(log_ns))
+                            log_ns=int(log_ns), reset=bool(data.get('reset', False)))
         except (ValueError, TypeError, KeyError) as error:
             run.warnings.append(f'{run.names.design}: a message that is not a design skipped '
                                 f'({error!r})')
@@ -85,8 +87,8 @@ def re_designs(designs: Sequence[Design], t0_ns: int) -> list[Design]:
     Return the designs that changed the controllers while the path ran (from ``t0_ns``).
 
     The design in force at the first paired stamp is the run's own; every later one whose
-    ω0 or values differ from the one before it is a re-design. Repeated publications of the
-    same design are not.
+    ω0 or values differ from the one before it is a re-design, and every reset counts.
+    Repeated publications of the same design are not.
     """
     changes: list[Design] = []
     current: Design | None = None
@@ -94,7 +96,7 @@ def re_designs(designs: Sequence[Design], t0_ns: int) -> list[Design]:
         if design.after_stamp_ns is None or design.after_stamp_ns < t0_ns:
             current = design
             continue
-        if current is not None and _same(current, design):
+        if current is not None and _same(current, design) and not design.reset:
             continue
         changes.append(design)
         current = design

@@ -176,7 +176,12 @@ def _check_tracking(config: RunConfig, measured_mm: list[float], delay_s: float,
     check = check_tracking(config, measured_mm, delay_s, designs=re_designs(designs, t0_ns),
                            t0_ns=t0_ns)
     for loop, what in check.retunes:
-        print(f'[run] re-tuned in loop {loop} ({what}): the model re-designs at the same cycle')
+        if what.startswith('reset'):
+            print(f'[run] controller reset in loop {loop} ({what}): the model resets at the same '
+                  'cycle')
+        else:
+            print(f'[run] re-tuned in loop {loop} ({what}): the model re-designs at the same '
+                  'cycle')
     if check.unchecked:
         print(f'[run] not checked against the model {check.unchecked}')
     problem = check.problem()

@@ -32,6 +32,9 @@ __all__ = ['describe_transport', 'graph_transport', 'localhost_profile']
 
 #: The profile's name, also the start of its file name (how :func:`describe_transport` knows it).
 PROFILE_NAME = 'resonant_ctrl_localhost_udp'
+#: How often a graph participant announces itself [ns] (Fast DDS: every 3 s): a new tool
+#: learns of the graph at the next announcement.
+ANNOUNCEMENT_NS = 250_000_000
 #: How many participants per host the initial peers reach (rmw_fastrtps's LOCALHOST value).
 MAX_INITIAL_PEERS_RANGE = 32
 
@@ -61,6 +64,9 @@ def localhost_profile(peers: Sequence[str] = ()) -> str:
     <participant profile_name="{PROFILE_NAME}" is_default_profile="true">
       <rtps>
         <builtin>
+          <discovery_config>
+            <leaseAnnouncement><sec>0</sec><nanosec>{ANNOUNCEMENT_NS}</nanosec></leaseAnnouncement>
+          </discovery_config>
           <metatrafficUnicastLocatorList><locator/></metatrafficUnicastLocatorList>
           <initialPeersList>
 {locators}          </initialPeersList>

@@ -208,19 +208,22 @@ class ControllerNode(Node):
             f'{[j.lam for j in s.joints]}, harmonics={s.harmonics}, method={s.method}, '
             f'ts={s.ts}; {figures}')
 
-    def _publish_design(self, what: str, values: dict[str, Any]) -> None:
+    def _publish_design(self, what: str, values: dict[str, Any], reset: bool = False) -> None:
         """
         Publish the design in force on ``~/design`` (JSON, :mod:`resonant_ctrl.analysis.designs`).
 
         ``after_stamp_ns`` is the stamp of the last state the previous design answered (None
         before the first cycle), ``omega0`` and ``values`` what :func:`bank_settings` designed
         from: the closed-loop model of the run re-designs with the same call at the same cycle.
+        ``reset``: the same design, its states zeroed by ``~/reset`` after that stamp.
         """
         assert self.bank is not None
         msg = String()
-        msg.data = json.dumps({'what': what, 'after_stamp_ns': self.updated_stamp,
-                               'omega0': self.bank.settings.omega0,
-                               'values': values}, sort_keys=True)
+        document = {'what': what, 'after_stamp_ns': self.updated_stamp,
+                    'omega0': self.bank.settings.omega0, 'values': values}
+        if reset:
+            document['reset'] = True
+        msg.data = json.dumps(document, sort_keys=True)
         self.design_publisher.publish(msg)
 
     def _on_omega0(self, msg: Float64) -> None:
@@ -242,6 +245,9 @@ class ControllerNode(Node):
             return response
         with self.bank_lock:
             self.bank.reset()
+            after = ('' if self.updated_stamp is None
+                     else f' after the cycle stamped {self.updated_stamp} ns')
+            self._publish_design(f'reset{after}', self.values, reset=True)
         response.success, response.message = True, 'controller states reset'
         return response
 

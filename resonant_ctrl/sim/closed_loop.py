@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank
@@ -22,6 +22,18 @@ from resonant_ctrl.controller.baseline import BaselineBank
 from resonant_ctrl.kinematics.arm import ArmGeometry, Elbow
 from resonant_ctrl.sim.motor import JointDrives
 from resonant_ctrl.trajectory.switch import Trajectory
+
+
+class Retune(NamedTuple):
+    """A change of the controllers from a step of the loop on (a re-design or a reset)."""
+
+    #: The first step the change acts on.
+    step: int
+    #: The settings in force from then on.
+    settings: BankSettings
+    #: The controller's ``~/reset``: every state starts again from zero
+    #: (:meth:`ControllerBank.reset`) instead of the bumpless re-design.
+    reset: bool = False
 
 
 @dataclass(frozen=True)
@@ -54,7 +66,7 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
              motors: JointDrives,
              steps: int, start: Sequence[float] | None = None, elbow: Elbow = 'up',
              baseline: str | None = None, delay: float = 0.0,
-             retunes: Sequence[tuple[int, BankSettings]] = ()) -> LoopRun:
+             retunes: Sequence[tuple[int, BankSettings] | Retune] = ()) -> LoopRun:
     """
     Run the loop for ``steps`` steps of ``settings.ts``.
 
@@ -81,9 +93,11 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
         one before it until then, as in a realtime loop whose answer takes ``delay`` (the
         amplifier applies a command when it arrives). 0 is the sampled loop of the paper.
     retunes
-        ``(k, settings)``: from step ``k`` on the controllers are re-designed for ``settings``,
-        bumpless (:meth:`~resonant_ctrl.controller.bank.ControllerBank.retuned`), as the
-        controller node re-designs between two cycles.
+        ``(k, settings)`` or :class:`Retune`: from step ``k`` on the controllers are
+        re-designed for ``settings``, bumpless
+        (:meth:`~resonant_ctrl.controller.bank.ControllerBank.retuned`), as the controller
+        node re-designs between two cycles; with ``reset`` their states start from zero there,
+        as after the node's ``~/reset``.
 
     Returns
     -------
@@ -94,7 +108,7 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
     bank = ControllerBank(settings) if baseline is None else BaselineBank(baseline, settings)
     if retunes and baseline is not None:
         raise ValueError('retunes re-design the resonant controllers, not a baseline')
-    schedule = dict(retunes)
+    schedule = {change[0]: Retune(*change) for change in retunes}
     ts = settings.ts
     if not 0.0 <= delay < ts:
         raise ValueError(f'delay must be >= 0 and < ts = {ts} s, got {delay!r}')
@@ -125,7 +139,10 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
         previous_setpoint = setpoint
         if k in schedule:
             assert isinstance(bank, ControllerBank)
-            bank = bank.retuned(schedule[k])
+            change = schedule[k]
+            bank = bank.retuned(change.settings)
+            if change.reset:
+                bank.reset()
         u = bank.update(setpoint, measured, velocity)
         out['ref'][k] = state.position
         out['act'][k] = arm.forward(measured)

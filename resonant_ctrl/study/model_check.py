@@ -26,7 +26,7 @@ from typing import Sequence
 
 from resonant_ctrl.analysis.designs import Design
 from resonant_ctrl.config.run import bank_settings, RunConfig
-from resonant_ctrl.controller.bank import BankSettings
+from resonant_ctrl.sim.closed_loop import Retune
 from resonant_ctrl.study.simulation import simulate_run
 
 #: A realtime loop that tracks more than this many times worse than its model failed. Normal
@@ -132,11 +132,11 @@ def check_tracking(config: RunConfig, measured_mm: Sequence[float], delay_s: flo
 
 
 def _model_retunes(config: RunConfig, designs: Sequence[Design], t0_ns: int) -> tuple[
-        list[tuple[int, BankSettings]], list[tuple[int, str]], tuple[int, str] | None]:
+        list[Retune], list[tuple[int, str]], tuple[int, str] | None]:
     """Return the model's re-designs, the loops they fall in, and the loops left unchecked."""
     ts_ns = int(round(config.ts * 1e9))
     period = config.period
-    retunes: list[tuple[int, BankSettings]] = []
+    retunes: list[Retune] = []
     notes: list[tuple[int, str]] = []
     for design in designs:
         assert design.after_stamp_ns is not None
@@ -146,6 +146,6 @@ def _model_retunes(config: RunConfig, designs: Sequence[Design], t0_ns: int) -> 
             return retunes, notes, (loop - 1, f'from loop {loop} on: the path changed '
                                     f'(omega0 {design.omega0:.6g} rad/s), a segment the model '
                                     'does not follow')
-        retunes.append((step, bank_settings(design.values, design.omega0)))
+        retunes.append(Retune(step, bank_settings(design.values, design.omega0), design.reset))
         notes.append((loop, design.what))
     return retunes, notes, None

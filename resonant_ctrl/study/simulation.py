@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 from resonant_ctrl.config.run import load_run_config, RunConfig
 from resonant_ctrl.controller.bank import BankSettings
 from resonant_ctrl.params import JOINTS
-from resonant_ctrl.sim.closed_loop import LoopRun, simulate
+from resonant_ctrl.sim.closed_loop import LoopRun, Retune, simulate
 
 
 def tuned(config: RunConfig, lambda_factor: float | None = None,
@@ -56,7 +56,7 @@ def tuned(config: RunConfig, lambda_factor: float | None = None,
 
 def simulate_run(config: RunConfig, loops: float, baseline: str | None = None,
                  delay: float = 0.0,
-                 retunes: Sequence[tuple[int, BankSettings]] = ()) -> LoopRun:
+                 retunes: Sequence[tuple[int, BankSettings] | Retune] = ()) -> LoopRun:
     """
     Simulate ``loops`` trajectory loops of a run (as ``resonant-ctrl run`` would start it).
 
@@ -72,7 +72,8 @@ def simulate_run(config: RunConfig, loops: float, baseline: str | None = None,
         Input delay of the loop [s] (:func:`~resonant_ctrl.sim.closed_loop.simulate`): the
         realtime graph's answer time.
     retunes
-        Re-designs ``(step, settings)`` during the run
+        Re-designs ``(step, settings)`` and resets (:class:`~resonant_ctrl.sim.closed_loop.Retune`)
+        during the run
         (:func:`~resonant_ctrl.sim.closed_loop.simulate`).
 
     Raises

@@ -33,6 +33,11 @@ def test_the_profile_is_rmws_localhost_discovery_without_shared_memory():
     assert participant.find('dds:rtps/dds:builtin/dds:metatrafficUnicastLocatorList/'
                             'dds:locator', NS) is not None  # no multicast discovery
     assert root.find('.//dds:maxInitialPeersRange', NS).text == '32'
+    # Announced every 0.25 s (Fast DDS: 3 s): a tool started beside the graph finds it at once.
+    announcement = participant.find('dds:rtps/dds:builtin/dds:discovery_config/'
+                                    'dds:leaseAnnouncement', NS)
+    assert (announcement.find('dds:sec', NS).text, announcement.find('dds:nanosec', NS).text) == (
+        '0', '250000000')
 
 
 def test_localhost_becomes_the_profile_and_keeps_the_static_peers():

@@ -73,3 +73,22 @@ def test_loops_after_a_path_switch_are_left_unchecked_and_said_so(config):
     check = check_tracking(config, [1.0, 0.007, 5.0, 5.0], 0.0, designs=[switched], t0_ns=t0)
     assert len(check.measured_mm) == 1 and check.problem() == ''
     assert check.unchecked.startswith('from loop 2 on: the path changed')
+
+
+def test_a_reset_is_modelled_at_its_cycle(config):
+    from resonant_ctrl.analysis.designs import re_designs
+    from resonant_ctrl.sim.closed_loop import Retune
+    t0 = 1_797_000_000_000_000_000
+    design, step = _retune(config, t0, 1.5)
+    reset = replace(design, what='reset after the cycle stamped ...', reset=True)
+    # The same values as the run's own design: a reset is kept where a repeat is not.
+    initial = replace(design, after_stamp_ns=None)
+    assert re_designs([initial, reset], t0) == [reset]
+    assert re_designs([initial, replace(design, what='again')], t0) == []
+    truth = simulate_run(config, 3, retunes=[Retune(step, config.bank_settings(), True)])
+    measured = [e * 1e3 for e in truth.max_error_per_loop(config.period)]
+    check = check_tracking(config, measured, 0.0, designs=[reset], t0_ns=t0)
+    assert check.problem() == '' and check.model_mm == pytest.approx(measured, rel=1e-9)
+    assert check.retunes == ((2, reset.what),)
+    # Unmodelled, the transient of the zeroed states is far beyond the bound.
+    assert check_tracking(config, measured, 0.0).problem().startswith('loop 2 max tip error')
