@@ -48,8 +48,9 @@ def test_services_answer_and_the_loop_holds_while_tools_look(tmp_path):
     report = tmp_path / 'realtime_report' / 'report.json'
     loops = ([loop['max_error_mm'] for loop in json.loads(report.read_text())['table']['loops']]
              if report.exists() else [])
-    # Open (docs/performance.md, issue 18): tools joining can still stall the controller's
-    # inputs for 0.2-0.33 s; such a run must fail and say why, never pass with a wrong result.
+    # On a loaded machine a realtime run can still fail (before the graph left Fast DDS's
+    # shared memory, every tool joining stalled it for 0.33 s: docs/performance.md); such a
+    # run must fail and say why, never pass with a wrong result.
     check_realtime_verdict(code, output, loops, 0.05)
     calls = json.loads((tmp_path / 'params.json').read_text())
     assert calls['failures'] == [], calls['failures']

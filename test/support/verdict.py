@@ -1,8 +1,8 @@
 """
 What a realtime run's result must say: tracked within bounds, or failed and named the cause.
 
-A realtime graph can still stall for 0.2-0.33 s while tools join it (docs/performance.md,
-"Realtime with the ROS tools beside it"; the mechanism is open). How often is a benchmark's figure
+A realtime graph on a loaded 2-core machine can still miss its deadlines (docs/performance.md,
+"Realtime with the ROS tools beside it"). How often is a benchmark's figure
 (``bench/introspection.py``, ``bench/realtime_loop.py``); what a test checks is the
 correctness of the verdict: a run that exits 0 tracked (every loop >= 2 within ``bound_mm``,
 no stale input before the simulator finished), and a run that did not track exits non-zero
