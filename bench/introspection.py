@@ -85,8 +85,7 @@ VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
                    for a in ('-p', f'{node}:rt_threads:=loop', '-p', f'{node}:nice:=-10')]
                   + [a for node in ('trajectory', 'ik')
                      for a in ('-p', f'{node}:rt_priority:=0', '-p', f'{node}:nice:=-10')]),
-    'nice-20': ('normal scheduling at nice -20 in every node (rt_priority 0): no FIFO, so no '
-                'fair-server window preempting the loop', {},
+    'nice-20': ('normal scheduling at nice -20 in every node (rt_priority 0), no FIFO', {},
                 [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
                  for a in ('-p', f'{node}:rt_priority:=0', '-p', f'{node}:nice:=-20')]),
     'no-fifo': ('normal scheduling in every node (rt_priority 0)', {},
