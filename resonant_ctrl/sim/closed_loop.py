@@ -140,8 +140,9 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
         if k in schedule:
             assert isinstance(bank, ControllerBank)
             change = schedule[k]
-            bank = bank.retuned(change.settings)
-            if change.reset:
+            if change.settings != bank.settings:
+                bank = bank.retuned(change.settings)
+            if change.reset:  # the design in force, its states zeroed: nothing to re-design
                 bank.reset()
         u = bank.update(setpoint, measured, velocity)
         out['ref'][k] = state.position
