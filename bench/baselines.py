@@ -15,7 +15,7 @@ import argparse
 import sys
 
 import benchlib
-from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.config import default_config
 from resonant_ctrl.config import load_run_config
 from resonant_ctrl.controller import design_resonant, design_robustness
 from resonant_ctrl.controller.baseline import baseline_robustness, lambda_baseline

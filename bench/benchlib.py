@@ -596,7 +596,7 @@ def run_graph(mode: str, loops: int, domain_id: int, bag: Path | None = None,
     """
     import dataclasses
     import tempfile
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     from resonant_ctrl.graph import plan_graph, Supervisor
     log = LineLog(log_path)
     with tempfile.TemporaryDirectory(prefix='bench_graph_') as work:

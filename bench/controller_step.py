@@ -119,7 +119,7 @@ def node_path(cycles: int, paced: int, mode: str) -> dict[str, Any]:
     """Time the controller node's callbacks and the floor's in one rclpy context."""
     import rclpy
     from rclpy.serialization import deserialize_message, serialize_message
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     from resonant_ctrl.nodes.common import JOINT_NAMES, set_stamp
     from resonant_ctrl.nodes.controller import ControllerNode
     from sensor_msgs.msg import JointState
@@ -132,7 +132,7 @@ def node_path(cycles: int, paced: int, mode: str) -> dict[str, Any]:
     try:
         node = ControllerNode()
         node._on_omega0(Float64(data=OMEGA0))
-        if node.bank is None:
+        if node.core.bank is None:
             raise RuntimeError('the controller did not design for omega0')
         floor = Pong()
         rng = np.random.default_rng(1)

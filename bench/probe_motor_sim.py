@@ -96,7 +96,7 @@ class ProbedMotorSim(MotorSimNode):
                 'late': counts.late_commands if counts else None,
                 'held': counts.held_periods if counts else None,
                 'skipped': counts.skipped if counts else None,
-                'stale': self.stale, 'dropped': self.drops.total()}
+                'stale': self.stale_commands, 'dropped': self.drops.total()}
         np.savez(path, tick_ns=ticks,
                  publish_ns=np.frombuffer(self.publish_ns, dtype=np.int64)[:n],
                  receive_ns=np.frombuffer(self.receive_ns, dtype=np.int64)[:n],

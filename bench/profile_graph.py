@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     spy = shutil.which('py-spy', path=str(Path(sys.executable).parent)) or shutil.which('py-spy')
     if spy is None:
         parser.error('py-spy is not installed: .venv/bin/pip install py-spy')
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     from resonant_ctrl.graph import plan_graph, Supervisor
     PROFILES.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix='bench_profile_'))

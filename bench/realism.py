@@ -19,7 +19,7 @@ import sys
 
 import benchlib
 import numpy as np
-from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.config import default_config
 from resonant_ctrl.study import simulate_config
 
 TUNINGS = ((1, 10.0), (2, 10.0), (2, 4.0))

@@ -45,7 +45,7 @@ NODES = ('trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger')
 
 def trajectory_period() -> float:
     """Return the period of the default config's ellipse [s]."""
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     from resonant_ctrl.config import load_run_config
     return load_run_config(default_config()).period
 
@@ -107,7 +107,7 @@ def tracking(bag: Path, loops: int) -> dict[str, Any]:
     which the lockstep graph equals bit for bit (test_graph.py), computed here in the same run.
     """
     from resonant_ctrl.analysis.report import analyze
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     from resonant_ctrl.study import simulate_config
     analysis = analyze(bag)
     # A short run whose recorder lost the last samples (starved: it runs at normal priority

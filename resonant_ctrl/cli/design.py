@@ -93,7 +93,7 @@ class _Choice:
 
 def _resolve(args: argparse.Namespace) -> _Choice:
     """Return the design to make: the run's joint, or a preset, with the options on top."""
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     from resonant_ctrl.config import load_run_config, RunConfig
     path = args.config or default_config()
     # Without a params file found, the parameters' defaults (those of config/tracking.yaml).

@@ -31,24 +31,12 @@ import sys
 import tempfile
 from typing import Any
 
-from resonant_ctrl.config import parse_overrides
+from resonant_ctrl.config import default_config, parse_overrides
 from resonant_ctrl.config.run import RunConfig
 from resonant_ctrl.graph import GraphPlan, plan_graph, Supervisor
 from resonant_ctrl.graph.plan import SKIPPABLE_NODES
 from resonant_ctrl.graph.transport import describe_transport
 from resonant_ctrl.params import MODES
-
-
-def default_config() -> Path:
-    """Return config/tracking.yaml from the source tree, or the installed share directory."""
-    source = Path(__file__).resolve().parents[2] / 'config' / 'tracking.yaml'
-    if source.is_file():
-        return source
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return Path(get_package_share_directory('resonant_ctrl')) / 'config' / 'tracking.yaml'
-    except (ImportError, LookupError, OSError):  # no ament index (AMENT_PREFIX_PATH unset)
-        return source
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -13,7 +13,8 @@ import json
 from pathlib import Path
 import sys
 
-from resonant_ctrl.cli.run import add_override_argument, default_config
+from resonant_ctrl.cli.run import add_override_argument
+from resonant_ctrl.config import default_config
 from resonant_ctrl.paper import TABLE1_MM
 
 

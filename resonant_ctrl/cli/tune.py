@@ -23,7 +23,8 @@ import sys
 import time
 from typing import TextIO
 
-from resonant_ctrl.cli.run import add_override_argument, default_config
+from resonant_ctrl.cli.run import add_override_argument
+from resonant_ctrl.config import default_config
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

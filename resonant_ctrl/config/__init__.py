@@ -7,9 +7,9 @@ No rclpy here.
 """
 
 from resonant_ctrl.config.files import (
-    apply_overrides, check_sections, ConfigError, effective_values, flatten, load_params_file,
-    node_parameters, parse_assignment, parse_overrides, parse_params, set_parameter,
-    WILDCARD_SECTIONS)
+    apply_overrides, check_sections, ConfigError, default_config, effective_values, flatten,
+    load_params_file, node_parameters, parse_assignment, parse_overrides, parse_params,
+    set_parameter, WILDCARD_SECTIONS)
 from resonant_ctrl.config.node_args import check_node_arguments, parse_ros_arguments
 from resonant_ctrl.config.run import (
     bank_settings, check_run, ControllerConfig, Layer, load_run_config, motor_bank,
@@ -17,7 +17,7 @@ from resonant_ctrl.config.run import (
 
 __all__ = [
     'apply_overrides', 'bank_settings', 'check_node_arguments', 'check_run', 'check_sections',
-    'ConfigError', 'ControllerConfig', 'effective_values', 'flatten', 'Layer',
+    'ConfigError', 'ControllerConfig', 'default_config', 'effective_values', 'flatten', 'Layer',
     'load_params_file', 'load_run_config', 'motor_bank', 'node_parameters', 'parse_assignment',
     'parse_overrides', 'parse_params', 'parse_ros_arguments', 'run_config_from_text',
     'RunConfig', 'set_parameter', 'SimulatorConfig', 'start_joint_positions',

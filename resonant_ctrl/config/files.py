@@ -15,6 +15,7 @@ from __future__ import annotations
 import difflib
 import os
 from pathlib import Path
+import re
 from typing import Any, Sequence
 
 from resonant_ctrl.params import defaults, NODE_PARAMETERS, ParamSpec, spec_table
@@ -30,7 +31,40 @@ class ConfigError(ValueError):
     """A configuration problem; the message names the source, the key, the value, the rule."""
 
 
+class RosYamlLoader(yaml.SafeLoader):
+    """
+    YAML with the scalars read as rcl reads a parameter value (params files and ``-p``).
+
+    rcl's parser takes a plain scalar that ``strtod`` reads whole as a double, so ``5e-2``,
+    ``1e3`` and ``1E-3`` are numbers to ROS; YAML 1.1 (PyYAML) wants a dot and a signed exponent
+    (``5.0e-2``) and reads them as text. Quoted scalars stay text, as in rcl.
+    """
+
+
+RosYamlLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$'),
+    list('-+0123456789.'))
+
+
+def load_yaml(text: str) -> Any:
+    """Return a YAML document read as rcl reads parameters (:class:`RosYamlLoader`)."""
+    return yaml.load(text, Loader=RosYamlLoader)  # noqa: S506 (a SafeLoader)
+
+
 # -- params files -----------------------------------------------------------------------------
+
+
+def default_config() -> Path:
+    """Return config/tracking.yaml from the source tree, or the installed share directory."""
+    source = Path(__file__).resolve().parents[2] / 'config' / 'tracking.yaml'
+    if source.is_file():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('resonant_ctrl')) / 'config' / 'tracking.yaml'
+    except (ImportError, LookupError, OSError):  # no ament index (AMENT_PREFIX_PATH unset)
+        return source
 
 
 def _check_lists(tree: Any, source: str, section: str, name: str = '') -> None:
@@ -99,7 +133,7 @@ def parse_params(text: str, source: str) -> dict[str, Any]:
 
     """
     try:
-        data = yaml.safe_load(text) or {}
+        data = load_yaml(text) or {}
     except yaml.YAMLError as error:
         raise ConfigError(f'{source} is not valid YAML: {_yaml_problem(error)}') from None
     if not isinstance(data, dict):
@@ -289,7 +323,8 @@ def parse_assignment(assignment: str) -> tuple[str, str, Any]:
     Parameters
     ----------
     assignment
-        ``NODE:NAME:=VALUE`` or ``NAME:=VALUE``; VALUE is YAML (``0.03``, ``[0.2, 0.2, 0.2]``).
+        ``NODE:NAME:=VALUE`` or ``NAME:=VALUE``; VALUE is YAML as rcl reads it (``0.03``,
+        ``5e-2``, ``[0.2, 0.2, 0.2]``; :class:`RosYamlLoader`).
 
     Raises
     ------
@@ -302,7 +337,7 @@ def parse_assignment(assignment: str) -> tuple[str, str, Any]:
     if not sep or not name:
         raise ConfigError(f'-p {assignment}: expected NODE:NAME:=VALUE or NAME:=VALUE')
     try:
-        value = yaml.safe_load(text)
+        value = load_yaml(text)
     except yaml.YAMLError as error:
         raise ConfigError(f'-p {assignment}: the value is not valid YAML: '
                           f'{_yaml_problem(error)}') from None

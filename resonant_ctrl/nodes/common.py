@@ -170,15 +170,20 @@ def all_finite(values: Sequence[float]) -> bool:
     return True
 
 
-def diagnostics_array(node: Node, name: str, level: bytes, message: str,
+def diagnostics_array(node: Node, name: str, level: bytes | int, message: str,
                       values: dict[str, Any]) -> DiagnosticArray:
     """
     Return a ``/diagnostics`` message with one status of ``values`` (floats to 6 digits).
+
+    ``level`` is a ``DiagnosticStatus`` level, or its number (a core's
+    :data:`resonant_ctrl.loop.control.OK` ...).
 
     The status is named after the node with its namespace (``arm1/controller: control loop``;
     ``controller: control loop`` in the root namespace).
     """
     who = node.get_fully_qualified_name().lstrip('/')
+    if isinstance(level, int):
+        level = bytes((level,))
     status = DiagnosticStatus(level=level, name=f'{who}: {name}',
                               hardware_id='resonant_ctrl', message=message)
     status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))

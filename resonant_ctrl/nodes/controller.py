@@ -34,7 +34,7 @@ simulation) and control resumes by itself when fresh data return. A non-finite o
 never published: the controllers are reset and zero volts go out instead.
 
 The pairing by stamp (lockstep) and the stale-input watch (realtime) are
-:mod:`resonant_ctrl.controller.loop`; this node converts the messages, publishes and logs.
+:mod:`resonant_ctrl.loop.inputs`; this node converts the messages, publishes and logs.
 """
 
 from __future__ import annotations
@@ -45,13 +45,12 @@ import threading
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from resonant_ctrl.bag import qos as qos_data
-from resonant_ctrl.config import bank_settings
-from resonant_ctrl.controller.bank import ControllerBank, OMEGA0_MAX, resolve_omega0
-from resonant_ctrl.controller.loop import (
-    CONTROL, InputEvent, InputWatch, JOINT_STATES, LockstepPairing, ZERO_VOLTS)
+from resonant_ctrl.controller.bank import ControllerBank, OMEGA0_MAX
+from resonant_ctrl.loop.control import Answer, Command, ControlCore, Design
+from resonant_ctrl.loop.inputs import InputEvent, JOINT_STATES
 from resonant_ctrl.monitoring import DropCounter, joint_positions, joint_problem, StampGate
 from resonant_ctrl.nodes.common import (
     declare_parameters, DESIGNS_QOS, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
@@ -64,10 +63,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 
-__all__ = ['bank_settings', 'ControllerNode', 'main']
-
-_ZERO = [0.0, 0.0, 0.0]
-_STILL = (0.0, 0.0, 0.0)
+__all__ = ['ControllerNode', 'main']
 
 
 class ControllerNode(Node):
@@ -82,37 +78,16 @@ class ControllerNode(Node):
         # the first design (when omega0 arrives, maybe while the loop runs) does not pause the
         # node for the 0.4 s of the import.
         import scipy.optimize  # noqa: F401
-        self.topic_omega0 = math.nan
         self.design_publisher = self.create_publisher(String, '~/design', DESIGNS_QOS)
-        #: The stamp [ns] of the last command published, and of the last state the bank
-        #: answered (set with the update, under the bank lock).
-        self.last_stamp: int | None = None
-        self.updated_stamp: int | None = None
-        #: Held by the realtime loop around each update and by whatever replaces or resets the
-        #: bank from the executor's thread.
-        self.bank_lock = threading.Lock()
-        self.bank: ControllerBank | None = None
-        omega0 = self._omega0(self.values)
-        if math.isfinite(omega0):
-            self.bank = ControllerBank(bank_settings(self.values, omega0))
-            self._log_design('initial design', self.values)
-        # Lockstep: the pairs by stamp (kept until the first design); realtime: the setpoint
-        # of each state's instant and the stale-input watch. Both exist before anything can
-        # design (the parameter guard, /trajectory/omega0).
-        self.pairing: LockstepPairing | None = None
-        self.watch: InputWatch | None = None
-        if self.lockstep:
-            self.pairing = LockstepPairing(holding=self.bank is None)
-        else:
-            self.watch = InputWatch(self.values['stale_timeout'], self.values['stale_action'],
-                                    time.monotonic)
-        self.guard = ParameterGuard(self, CONTROLLER, self.values, self._check_parameters)
+        self.core = ControlCore.from_values(self.values)
+        self.guard = ParameterGuard(self, CONTROLLER, self.values, self._configure)
         self.stats = LoopStatistics(self.values['ts'])
+        #: Held by the loop around each cycle's statistics and by the diagnostics timer.
+        self.stats_lock = threading.Lock()
         self.drops = DropCounter(('setpoints', 'states', 'omega0'))
         tolerance = int(round(self.values['future_tolerance'] * 1e9))
         self.setpoint_gate = StampGate(tolerance, self._now_ns)
         self.state_gate = StampGate(tolerance, self._now_ns)
-        self.nonfinite_outputs = 0
         mode, input_qos = self.values['mode'], self.values['input_qos']
         #: The names of joints 1..3 in the joint states (the robot's), and of the commands.
         self.state_names = list(self.values['joint_names'])
@@ -139,6 +114,7 @@ class ControllerNode(Node):
                 rclpy_qos(qos_data.DRIVER_OUTPUT))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
+        self._configure(self.values)  # the initial design, if ω0 is known
         qos = stream_qos(self.values['mode'])
         self.setpoint_reader: TakenSubscription | None = None
         self.state_reader: TakenSubscription | None = None
@@ -174,41 +150,31 @@ class ControllerNode(Node):
 
     # -- design ---------------------------------------------------------------------------
 
-    def _omega0(self, values: dict[str, Any]) -> float:
-        return resolve_omega0(values['omega0'], self.topic_omega0)
-
-    def _check_parameters(self, values: dict[str, Any]) -> None:
-        omega0 = self._omega0(values)
-        if not math.isfinite(omega0):
-            return  # nothing to design yet: the values alone were valid
-        settings = bank_settings(values, omega0)
-        if self.bank is not None and settings == self.bank.settings:
-            return
+    def _configure(self, values: dict[str, Any]) -> None:
         # Raises ValueError with the reason, which rejects the change and keeps the old design.
         # The design runs here (the executor's thread); the realtime loop runs on meanwhile and
-        # takes the new bank at a cycle boundary.
-        fresh = ControllerBank(settings)
-        with self.bank_lock:
-            self.bank = self.bank.handover(fresh) if self.bank is not None else fresh
-            after = ('' if self.updated_stamp is None
-                     else f' after the cycle stamped {self.updated_stamp} ns')
-        self._log_design(f're-designed{after}', values)
-        if self.pairing is not None:
-            for cycle in self.pairing.release():  # the cycles kept until the first design
-                self._answer(*cycle)
+        # takes the new controllers at a cycle boundary.
+        self._designed(self.core.configure(values))
 
-    def _log_design(self, what: str, values: dict[str, Any]) -> None:
-        assert self.bank is not None
-        self._publish_design(what, values)
-        figures = ', '.join(f'{name}: Ms={r.Ms.value:.3f} Mp={r.Mp.value:.3f}'
-                            for name, r in zip(JOINTS, self.bank.robustness()))
-        s = self.bank.settings
-        self.get_logger().info(
-            f'{what}: omega0={s.omega0:.6g} rad/s, lambda='
-            f'{[j.lam for j in s.joints]}, harmonics={s.harmonics}, method={s.method}, '
-            f'ts={s.ts}; {figures}')
+    def _designed(self, design: Design | None) -> None:
+        """Publish and log a change of the controllers, then answer the cycles it released."""
+        if design is None:
+            return
+        self._publish_design(design)
+        if not design.reset:
+            bank = self.core.bank
+            assert isinstance(bank, ControllerBank)
+            figures = ', '.join(f'{name}: Ms={r.Ms.value:.3f} Mp={r.Mp.value:.3f}'
+                                for name, r in zip(JOINTS, bank.robustness()))
+            s = design.settings
+            self.get_logger().info(
+                f'{design.describe()}: omega0={s.omega0:.6g} rad/s, lambda='
+                f'{[j.lam for j in s.joints]}, harmonics={s.harmonics}, method={s.method}, '
+                f'ts={s.ts}; {figures}')
+        for command in design.commands:
+            self._publish(command)
 
-    def _publish_design(self, what: str, values: dict[str, Any], reset: bool = False) -> None:
+    def _publish_design(self, design: Design) -> None:
         """
         Publish the design in force on ``~/design`` (JSON, :mod:`resonant_ctrl.analysis.designs`).
 
@@ -217,37 +183,28 @@ class ControllerNode(Node):
         from: the closed-loop model of the run re-designs with the same call at the same cycle.
         ``reset``: the same design, its states zeroed by ``~/reset`` after that stamp.
         """
-        assert self.bank is not None
-        msg = String()
-        document = {'what': what, 'after_stamp_ns': self.updated_stamp,
-                    'omega0': self.bank.settings.omega0, 'values': values}
-        if reset:
+        document = {'what': design.describe(), 'after_stamp_ns': design.after_stamp_ns,
+                    'omega0': design.settings.omega0, 'values': design.values}
+        if design.reset:
             document['reset'] = True
-        msg.data = json.dumps(document, sort_keys=True)
-        self.design_publisher.publish(msg)
+        self.design_publisher.publish(String(data=json.dumps(document, sort_keys=True)))
 
     def _on_omega0(self, msg: Float64) -> None:
         if not (math.isfinite(msg.data) and 0.0 < msg.data <= OMEGA0_MAX):
             self._drop('omega0', 'nonfinite' if not math.isfinite(msg.data) else 'range',
                        f'omega0 = {msg.data!r} (must be > 0 and <= {OMEGA0_MAX:g} rad/s)')
             return
-        # Designs only if the reference's ω0 is the one that counts (resolve_omega0).
-        previous, self.topic_omega0 = self.topic_omega0, msg.data
-        try:
-            self._check_parameters(self.values)
+        try:  # designs only if the reference's ω0 is the one that counts (resolve_omega0)
+            self._designed(self.core.reference_omega0(msg.data))
         except ValueError as error:
-            self.topic_omega0 = previous
             self._drop('omega0', 'design', f'cannot design for omega0 = {msg.data}: {error}')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        if self.bank is None:
+        design = self.core.reset()
+        if design is None:
             response.success, response.message = False, 'no design yet (omega0 unknown)'
             return response
-        with self.bank_lock:
-            self.bank.reset()
-            after = ('' if self.updated_stamp is None
-                     else f' after the cycle stamped {self.updated_stamp} ns')
-            self._publish_design(f'reset{after}', self.values, reset=True)
+        self._designed(design)
         response.success, response.message = True, 'controller states reset'
         return response
 
@@ -277,21 +234,9 @@ class ControllerNode(Node):
 
     def _on_setpoint(self, msg: JointState) -> None:
         accepted = self._accepted('setpoints', msg, self.setpoint_gate)
-        if accepted is None:
-            return
-        setpoint, stamp = accepted
-        if self.watch is not None:
-            event = self.watch.add_setpoint(stamp, setpoint, msg.velocity)
-            if event is not None:
-                self._on_input_event(event)
-            return
-        assert self.pairing is not None
-        velocity = msg.velocity
-        cycle = self.pairing.add_setpoint(
-            stamp, setpoint, (velocity[0], velocity[1], velocity[2]) if len(velocity) == 3
-            else _STILL)
-        if cycle is not None:
-            self._answer(*cycle)
+        if accepted is not None:
+            start = time.perf_counter_ns()
+            self._answer(self.core.on_setpoint(accepted[1], accepted[0], msg.velocity), start)
 
     def _take_setpoints(self) -> None:
         reader = self.setpoint_reader
@@ -302,28 +247,13 @@ class ControllerNode(Node):
             message = reader.take()
 
     def _on_state(self, msg: JointState) -> None:
-        watch = self.watch
-        if watch is not None:
+        if self.setpoint_reader is not None:
             self._take_setpoints()
         accepted = self._accepted('states', msg, self.state_gate, self.state_names,
                                   self.other_joints)
-        if accepted is None:
-            return
-        state, stamp = accepted
-        if watch is None:
-            assert self.pairing is not None
-            cycle = self.pairing.add_state(stamp, state)
-            if cycle is not None:
-                self._answer(*cycle)
-            return
-        reply = watch.answer(stamp)
-        for event in reply.events:
-            self._on_input_event(event)
-        if reply.action == CONTROL:
-            assert reply.setpoint is not None
-            self._answer(stamp, reply.setpoint, state, reply.velocity)
-        elif reply.action == ZERO_VOLTS:
-            self._publish_zero(stamp)
+        if accepted is not None:
+            start = time.perf_counter_ns()
+            self._answer(self.core.on_state(accepted[1], accepted[0]), start)
 
     def _realtime_cycle(self) -> None:
         """Answer every state that has arrived and watch the inputs (the loop thread)."""
@@ -336,107 +266,63 @@ class ControllerNode(Node):
             msg = reader.take()
         if time.monotonic() >= self.next_watch:
             self.next_watch = time.monotonic() + self.watch_period
-            self._watchdog()
+            self._take_setpoints()
+            self._answer(self.core.watchdog())
 
-    def _answer(self, stamp: int, setpoint: tuple[float, float, float],
-                state: tuple[float, float, float],
-                velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        if self.bank is None:
-            return  # realtime without ω0 yet: the simulator holds zero volts meanwhile
-        start = time.perf_counter_ns()
-        with self.bank_lock:
-            voltages = self.bank.update(setpoint, state, velocity)
-            self.updated_stamp = stamp
-        if not math.isfinite(voltages[0] + voltages[1] + voltages[2]):
-            voltages = self._nonfinite_output(voltages)
-        self._publish(stamp, voltages)
-        end = time.perf_counter_ns()
-        with self.bank_lock:
-            self.stats.record(stamp, start, end)
+    def _answer(self, answer: Answer, start: int | None = None) -> None:
+        """Publish an answer's command and report its events; time a cycle from ``start``."""
+        command = answer.command
+        if command is not None:
+            self._publish(command)
+            if start is not None and not command.safe:
+                end = time.perf_counter_ns()
+                with self.stats_lock:
+                    self.stats.record(command.stamp_ns, start, end)
+        for event in answer.events:
+            self._on_input_event(event)
 
-    def _publish(self, stamp: int, voltages: list[float]) -> None:
-        """Publish the voltages answering the state stamped ``stamp`` on every output."""
+    def _publish(self, command: Command) -> None:
+        """Publish a command on every output (and log a non-finite output it replaced)."""
+        if command.nonfinite is not None:
+            self.get_logger().error(
+                f'non-finite controller output {list(command.nonfinite)}: controller states '
+                'reset, zero volts published', throttle_duration_sec=1.0)
+        voltages = command.voltages
         if self.publisher is not None:
-            command = self.command
-            set_stamp(command.header.stamp, stamp)
-            command.effort = voltages
-            self.publisher.publish(command)
+            message = self.command
+            set_stamp(message.header.stamp, command.stamp_ns)
+            message.effort = voltages
+            self.publisher.publish(message)
         if self.array_publisher is not None:
             order = self.array_order
             self.array_command.data = [voltages[order[0]], voltages[order[1]],
                                        voltages[order[2]]]
             self.array_publisher.publish(self.array_command)
-        self.last_stamp = stamp
-
-    def _nonfinite_output(self, voltages: list[float]) -> list[float]:
-        self.nonfinite_outputs += 1
-        assert self.bank is not None
-        with self.bank_lock:
-            self.bank.reset()
-        self.get_logger().error(f'non-finite controller output {list(voltages)}: controller '
-                                'states reset, zero volts published', throttle_duration_sec=1.0)
-        return _ZERO
-
-    # -- realtime: stale inputs -----------------------------------------------------------
-
-    def _publish_zero(self, stamp: int) -> None:
-        self._publish(stamp, _ZERO)
-
-    def _watchdog(self) -> None:
-        assert self.watch is not None
-        self._take_setpoints()
-        for event in self.watch.check():
-            if event.publish_zero and self.last_stamp is not None:
-                # No state to answer: zero once (the simulator holds the last command),
-                # stamped as the answer to the last state so that it is not out of order.
-                self._publish_zero(self.last_stamp)
-            self._on_input_event(event)
 
     def _on_input_event(self, event: InputEvent) -> None:
         """Log an input that went stale or recovered, and publish the diagnostics."""
         text = event.describe()
         if not event.stale:
             self.get_logger().info(text)
+        elif event.what == JOINT_STATES and not self.count_publishers(
+                self.resolve_topic_name('joint_states')):
+            # Their source left the graph (a simulator that has run its steps, under
+            # ros2 launch): the end of the input. A publisher that is there but silent
+            # (or killed: DDS keeps it for its lease) is the fault that deserves the ERROR.
+            self.get_logger().warning(f'{text} (no publisher left)')
         else:
-            if event.zero_volts and self.bank is not None:
-                with self.bank_lock:  # the states no longer match the plant: restart from zero
-                    self.bank.reset()
-            if event.what == JOINT_STATES and not self.count_publishers(
-                    self.resolve_topic_name('joint_states')):
-                # Their source left the graph (a simulator that has run its steps, under
-                # ros2 launch): the end of the input. A publisher that is there but silent
-                # (or killed: DDS keeps it for its lease) is the fault that deserves the ERROR.
-                self.get_logger().warning(f'{text} (no publisher left)')
-            else:
-                self.get_logger().error(text)
+            self.get_logger().error(text)
         self._publish_diagnostics()
 
     # -- diagnostics ----------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
-        with self.bank_lock:  # the loop thread records into the statistics
+        with self.stats_lock:
             summary = self.stats.summary_and_reset()
-        stale = self.watch.problem() if self.watch is not None else ''
-        if stale:
-            level, message = DiagnosticStatus.ERROR, stale
-        elif self.bank is None:
-            level, message = DiagnosticStatus.WARN, 'waiting for omega0'
-        elif summary['cycles'] == 0:
-            level, message = DiagnosticStatus.WARN, 'no cycles in this period'
-        elif summary['missed'] > 0 or summary['late'] > 0:
-            level, message = DiagnosticStatus.WARN, 'late or missed cycles'
-        else:
-            level, message = DiagnosticStatus.OK, 'running'
-        values: dict[str, Any] = dict(summary)
+        level, message, values = self.core.status(summary)
         values.update(self.drops.values())
         values['rejected_parameter_changes'] = self.guard.rejected
-        values['nonfinite_outputs'] = self.nonfinite_outputs
-        if self.watch is not None:
-            values.update(self.watch.values())
         values.update(self.scheduling.values())
-        if self.bank is not None:
-            values['omega0'] = self.bank.settings.omega0
-            values['saturated_joints'] = sum(c.saturated for c in self.bank.controllers)
         self.diagnostics.publish(diagnostics_array(self, 'control loop', level, message,
                                                    values))
 

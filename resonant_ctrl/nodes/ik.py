@@ -18,11 +18,11 @@ robot_state_publisher does; :mod:`resonant_ctrl.kinematics.urdf`), at start and 
 parameters change, and every ``marker_period`` ``markers`` (visualization_msgs/MarkerArray): the
 reference path (``path.kind``) and the trail of the last loop of ``/tip/actual``, in ``frame_id``;
 with each ``/tip/actual`` it publishes ``tip/error`` (geometry_msgs/Vector3Stamped, actual minus
-the reference of the same stamp [m], for plots): at once when that reference is among the last
-:data:`REFERENCES_KEPT`, else when it arrives (a reference may reach ik just after the state of its
-instant; up to :data:`TIPS_PENDING` tips wait for theirs). It owns the arm parameters, and all of
-it rides on the sampling it already does at 100 Hz, so the 1 kHz loop pays only a dictionary
-insertion per reference.
+the reference of the same stamp [m], for plots), at once or when that reference arrives
+(:class:`resonant_ctrl.loop.ik.TipErrors`). The setpoints' IK and velocity are
+:class:`resonant_ctrl.loop.ik.IkCore`, which the closed-loop simulation runs too. It owns the
+arm parameters, and all of it rides on the sampling it already does at 100 Hz, so the 1 kHz
+loop pays only a dictionary insertion per reference.
 
 A bad message is dropped, counted by reason on ``/diagnostics`` and logged (throttled): a
 reference that is not finite, in another frame, out of order or from the future, or that the
@@ -42,6 +42,7 @@ from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
 from rclpy.node import Node
 from resonant_ctrl.kinematics.arm import UnreachableError
 from resonant_ctrl.kinematics.urdf import robot_description
+from resonant_ctrl.loop.ik import IkCore, TipErrors
 from resonant_ctrl.monitoring import (
     DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
@@ -56,10 +57,6 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 #: Points of the reference path marker.
 ELLIPSE_POINTS = 240
-#: References kept by stamp for ``tip/error`` (2 s at 1 kHz: more than the lookahead).
-REFERENCES_KEPT = 2000
-#: Sampled tips kept waiting for the reference of their stamp.
-TIPS_PENDING = 100
 
 
 class IkNode(Node):
@@ -81,8 +78,8 @@ class IkNode(Node):
         self.reference_gate = StampGate(tolerance, self._now_ns)
         self.state_gate = StampGate(tolerance, self._now_ns)
         self.frame = self.values['frame_id']
-        self.previous_q: tuple[float, float, float] | None = None
-        self.previous_stamp = 0
+        self.core = IkCore(self.arm, self.values['arm.elbow'])
+        self.tip_errors = TipErrors()
         self.setpoint = JointState()
         self.setpoint.name = list(JOINT_NAMES)
         self.tip = PointStamped()
@@ -102,8 +99,6 @@ class IkNode(Node):
         qos = stream_qos(self.values['mode'])
         self.setpoint_publisher = self.create_publisher(JointState, 'joint_setpoints', qos)
         self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', qos)
-        self.references: dict[int, tuple[float, float, float]] = {}
-        self.pending: dict[int, tuple[Any, tuple[float, float, float]]] = {}
         self.error = Vector3Stamped()
         self.error.header.frame_id = self.frame
         self.error_publisher = self.create_publisher(Vector3Stamped, 'tip/error', qos)
@@ -170,7 +165,7 @@ class IkNode(Node):
         if arm != self.arm:
             self.arm = arm
             self._publish_description(values)
-        self.previous_q = None
+        self.core.restart(arm, values['arm.elbow'])
 
     def _publish_description(self, values: dict) -> None:
         text = robot_description(arm_from(values), values['frame_id'], values['tip_frame'])
@@ -236,32 +231,19 @@ class IkNode(Node):
             self._drop('references', problem, f'stamp {stamp} ns')
             return
         try:
-            solution = self.arm.inverse(point, elbow=self.values['arm.elbow'],
-                                        q_prev=self.previous_q)
+            q, velocity = self.core.setpoint(stamp, point)
         except UnreachableError as error:
             self._drop('references', 'unreachable', str(error))
             return
-        q = (float(solution[0]), float(solution[1]), float(solution[2]))
-        references = self.references
-        references[stamp] = point
-        if len(references) > REFERENCES_KEPT:
-            del references[next(iter(references))]
-        waiting = self.pending.pop(stamp, None) if self.pending else None
+        waiting = self.tip_errors.add_reference(stamp, point)
         if waiting is not None:
-            self._publish_error(waiting[0], waiting[1], point)
-        previous = self.previous_q
+            self._publish_error(msg.header.stamp, waiting[1])
         setpoint = self.setpoint
-        if previous is not None and stamp > self.previous_stamp:
-            dt = (stamp - self.previous_stamp) * 1e-9
-            setpoint.velocity = [(q[i] - previous[i]) / dt for i in range(3)]
-        else:
-            setpoint.velocity = [0.0, 0.0, 0.0]
         setpoint.header.stamp = msg.header.stamp
         setpoint.position = q
+        setpoint.velocity = velocity
         self.setpoint_publisher.publish(setpoint)
         self.counts['setpoints'] += 1
-        self.previous_q = q
-        self.previous_stamp = stamp
 
     def _sample_state(self) -> None:
         assert self.sampler is not None
@@ -282,29 +264,21 @@ class IkNode(Node):
         if problem:
             self._drop('states', problem, f'stamp {stamp} ns')
             return
-        x, y, z = self.arm.forward(positions)
+        actual = self.core.tip(positions)
         tip = self.tip
         tip.header.stamp = msg.header.stamp
-        tip.point.x, tip.point.y, tip.point.z = float(x), float(y), float(z)
+        tip.point.x, tip.point.y, tip.point.z = actual
         self.tip_publisher.publish(tip)
         self.counts['tips'] += 1
-        self.trail.append((tip.point.x, tip.point.y, tip.point.z))
-        actual = (tip.point.x, tip.point.y, tip.point.z)
-        reference = self.references.get(stamp)
-        if reference is not None:
-            self._publish_error(msg.header.stamp, actual, reference)
-        else:
-            self.pending[stamp] = (msg.header.stamp, actual)
-            if len(self.pending) > TIPS_PENDING:
-                del self.pending[next(iter(self.pending))]
+        self.trail.append(actual)
+        error = self.tip_errors.add_tip(stamp, actual)
+        if error is not None:
+            self._publish_error(msg.header.stamp, error)
 
-    def _publish_error(self, stamp: Any, actual: tuple[float, float, float],
-                       reference: tuple[float, float, float]) -> None:
+    def _publish_error(self, stamp: Any, difference: tuple[float, float, float]) -> None:
         error = self.error
         error.header.stamp = stamp
-        error.vector.x = actual[0] - reference[0]
-        error.vector.y = actual[1] - reference[1]
-        error.vector.z = actual[2] - reference[2]
+        error.vector.x, error.vector.y, error.vector.z = difference
         self.error_publisher.publish(error)
         self.counts['errors'] += 1
 

@@ -11,11 +11,13 @@ same motors driving the rigid arm (link masses, gravity, joint friction) in MuJo
 shaft [N m], the mean over the sample that ends at the stamp) with every state, on the same QoS.
 
 ``lockstep``: the simulator owns time. It publishes state k stamped ``k ts`` and advances only
-when the command stamped ``k ts`` has arrived, so a run is deterministic. It waits for its
-subscribers before step 0 and gives up, naming the topic and the step, after ``timeout``.
+when the command stamped ``k ts`` has arrived, so a run is deterministic
+(:class:`resonant_ctrl.loop.plant.LockstepPlant`, which the closed-loop simulation steps too).
+It waits for its subscribers before step 0 and gives up, naming the topic and the step, after
+``timeout``.
 
 ``realtime``: the simulated arm lives on the wall clock, on the grid of instants ``k ts`` of
-the system clock that every realtime stamp uses (:class:`resonant_ctrl.sim.wallclock.
+the system clock that every realtime stamp uses (:class:`resonant_ctrl.loop.plant.
 WallClockPlant`). A 1 kHz timer advances the motors to the latest grid instant that has passed
 (a late or skipped tick loses no time: the samples in between are integrated, and only the
 latest is published) and publishes the state stamped with the instant it describes. A command
@@ -45,6 +47,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from resonant_ctrl.config import motor_bank, start_joint_positions
+from resonant_ctrl.loop.plant import FINISHED, LockstepPlant, STEPPED, WallClockPlant
 from resonant_ctrl.monitoring import (
     command_problem, command_voltages, DropCounter, Freshness, StampGate)
 from resonant_ctrl.nodes.common import (
@@ -53,7 +56,6 @@ from resonant_ctrl.nodes.common import (
     run_node, set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import MOTOR_SIM
 from resonant_ctrl.scheduling import RealtimeStatus
-from resonant_ctrl.sim.wallclock import WallClockPlant
 from resonant_ctrl.status import format_finished, format_progress
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -81,7 +83,6 @@ class MotorSimNode(Node):
         self.step = 0
         self.voltages = [0.0, 0.0, 0.0]
         self.reported_late = 0
-        self.stale = 0
         self.drops = DropCounter(('commands',))
         self.gate = StampGate(int(round(self.values['future_tolerance'] * 1e9)),
                               lambda: self.get_clock().now().nanoseconds)
@@ -102,12 +103,15 @@ class MotorSimNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
         self.plant: WallClockPlant | None = None
+        #: Lockstep: the stepping protocol.
+        self.stepper: LockstepPlant | None = None
         self.first_command_ns: int | None = None
         self.wall_start = time.monotonic()
         self.last_progress = self.wall_start
         self.loop: LoopThread | None = None
         self.command_reader: TakenSubscription | None = None
         if self.lockstep:
+            self.stepper = LockstepPlant(self.motors, self.ts_ns, self.total_steps)
             self.create_subscription(JointState, 'motor_commands', self._on_command,
                                      stream_qos(self.values['mode']))
             self.clock_publisher = self.create_publisher(Clock, '/clock', STREAM_QOS)
@@ -132,6 +136,11 @@ class MotorSimNode(Node):
             # Started by run_node once the node is built (LoopThread).
             self.loop = LoopThread(self, self.values, self._realtime_cycle)
             self.scheduling = RealtimeStatus()
+
+    @property
+    def stale_commands(self) -> int:
+        """Return the lockstep commands dropped for not answering the current step."""
+        return self.stepper.stale if self.stepper is not None else 0
 
     def motors_positions(self) -> list[float]:
         """Return the measured joint angles [rad]."""
@@ -184,10 +193,11 @@ class MotorSimNode(Node):
         now = time.monotonic()
         if not self.started:
             if self._ready():
+                assert self.stepper is not None
                 self.started = True
                 self.wall_start = self.last_progress = self.waiting_since = now
                 self.get_logger().info('graph ready: publishing step 0')
-                self._publish_state(0)
+                self._publish_state(self.stepper.start())
             elif now - self.waiting_since > self.values['timeout']:
                 self._fail(f'waiting for {self.values["wait_for_subscribers"]} subscriber(s) '
                            f'of {self.state_publisher.topic_name} and a publisher of '
@@ -233,19 +243,17 @@ class MotorSimNode(Node):
                 self.get_logger().info('motor commands are back: applying them')
                 self._publish_diagnostics()
             return
-        if stamp != self.step * self.ts_ns or not self.started:
-            self.stale += 1
-            self.drops.add('commands', 'out_of_order' if stamp < self.step * self.ts_ns
-                           else 'future')
-            return
-        self.motors.step(effort)
-        self.step += 1
-        if self.total_steps and self.step >= self.total_steps:
+        assert self.stepper is not None
+        outcome, next_stamp = self.stepper.command(stamp, effort)
+        self.step = self.stepper.step
+        if outcome == FINISHED:
             self._finish()
-            return
-        self.waiting_since = time.monotonic()
-        self._publish_state(self.step * self.ts_ns)
-        self._progress()
+        elif outcome == STEPPED:
+            self.waiting_since = time.monotonic()
+            self._publish_state(next_stamp)
+            self._progress()
+        else:
+            self.drops.add('commands', outcome)
 
     def _finish(self) -> None:
         wall = time.monotonic() - self.wall_start
@@ -259,7 +267,7 @@ class MotorSimNode(Node):
                      f'max_command_gap={counts.max_command_gap_ns * 1e-6:.3f} ms')
         self.get_logger().info(format_finished(
             self.step, sim, f'wall={wall:.3f} s, rtf={sim / max(wall, 1e-9):.3f}, '
-            f'stale_commands={self.stale}, dropped_commands={self.drops.total()}{extra}'))
+            f'stale_commands={self.stale_commands}, dropped_commands={self.drops.total()}{extra}'))
         if self.lockstep:
             self._wait_for_acknowledgements()
         elif self.loop is not None:
@@ -368,7 +376,8 @@ class MotorSimNode(Node):
             level, message = DiagnosticStatus.OK, 'running'
         self.reported_late = late
         values: dict[str, Any] = {
-            'steps': self.step, 'late_commands': late, 'stale_commands': self.stale}
+            'steps': self.step, 'late_commands': late,
+            'stale_commands': self.stale_commands}
         if plant is not None and counts is not None:
             wall = time.monotonic() - self.wall_start
             values.update({

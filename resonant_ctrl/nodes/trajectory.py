@@ -11,11 +11,11 @@ validated first: each value against its range, then the path as a whole (a corne
 above half the width, ...), then the IK along one period of the new path, sampled every
 :data:`SWITCH_CHECK_STEP` (reach and joint limits of ``arm.*``); a refused change names the
 parameter and what is allowed, and the old path stays. An accepted change goes through
-:meth:`TrajectoryNode._switch_to`, the one place the reference changes path: from the next
-unpublished stamp on the reference blends into the new path over half its period
-(:class:`~resonant_ctrl.trajectory.SwitchedTrajectory`: no jump in position, velocity or
-acceleration), and the new ω0 is republished on the latched topic just before that reference,
-where the controller re-designs bumplessly.
+:meth:`~resonant_ctrl.loop.reference.ReferenceScheduler.switch_to`, the one place the
+reference changes path: from the next unpublished stamp on the reference blends into the new
+path over half its period (:class:`~resonant_ctrl.trajectory.SwitchedTrajectory`: no jump in
+position, velocity or acceleration), and the new ω0 is republished on the latched topic just
+before that reference, where the controller re-designs bumplessly.
 
 In lockstep mode the references follow ``/clock``: each tick ``t`` releases the references
 stamped up to ``t + lookahead_steps / rate`` (each evaluated at its stamp), so that the
@@ -32,7 +32,9 @@ there: ``wait_for_subscribers`` subscribers of ``/tip/reference`` (ik, the recor
 publisher of ``/motor_commands`` and the first ``/joint_states`` message (the simulator waits
 for its own subscribers, the recorder's among them), then ``start_delay`` later
 (``start: now`` starts at once); ``duration`` counts from there. The counts are on
-``/diagnostics``.
+``/diagnostics``. Which references are due, and what they are, is
+:class:`resonant_ctrl.loop.reference.ReferenceScheduler`; this node waits for the loop,
+publishes and logs.
 """
 
 from __future__ import annotations
@@ -44,12 +46,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from resonant_ctrl.config.run import check_path, describe_path
+from resonant_ctrl.loop.reference import CLOCK_BACK, CLOCK_JUMP, ReferenceScheduler, Release
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
     enter_realtime_scheduling, LATCHED_QOS, ParameterGuard, run_node, SAMPLED_QOS, set_stamp,
     stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.params import arm_from, TRAJECTORY, trajectory_from
-from resonant_ctrl.trajectory.ellipse import TipState
 from resonant_ctrl.trajectory.path_trajectory import RunTrajectory
 from resonant_ctrl.trajectory.switch import SwitchedTrajectory, Trajectory
 from rosgraph_msgs.msg import Clock
@@ -68,36 +70,24 @@ class TrajectoryNode(Node):
         """Declare parameters and start publishing."""
         super().__init__('trajectory')
         self.values = declare_parameters(self, TRAJECTORY)
-        #: The configured path; what is published (``trajectory``) blends into it after a
-        #: run-time change.
-        self.path = trajectory_from(self.values)
-        self.trajectory: Trajectory = self.path
-        #: Path switches accepted at run time.
-        self.switches = 0
+        self.lockstep = self.values['mode'] == 'lockstep'
+        self.scheduler = ReferenceScheduler(trajectory_from(self.values), self.values['rate'],
+                                            self.values['lookahead_steps'],
+                                            self.values['duration'])
         self.guard = ParameterGuard(self, TRAJECTORY, self.values, self._check)
-        self.previous: TipState | None = None
         self.point = PointStamped()
         self.point.header.frame_id = self.values['frame_id']
         self.publisher = self.create_publisher(PointStamped, 'tip/reference',
                                                stream_qos(self.values['mode']))
         self.omega0_publisher = self.create_publisher(Float64, 'trajectory/omega0', LATCHED_QOS)
         self._publish_omega0()
-        self.step_ns = int(round(1e9 / self.values['rate']))
-        self.next_ns: int | None = None
-        self.end_ns = int(round(self.values['duration'] * 1e9))
-        self.published = 0
-        self.clock_restarts = 0
-        self.clock_jumps = 0
-        self.max_catch_up = self.values['lookahead_steps'] + 1000
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
         diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
-        #: Realtime: the stamp of the path's t = 0 (None: waiting for the graph).
-        self.start_ns: int | None = None
         self.graph_since: float | None = None
         self.states_seen = False
         self.state_reader: TakenSubscription | None = None
-        if self.values['mode'] == 'lockstep':
+        if self.lockstep:
             self.create_subscription(Clock, '/clock', self._on_clock, STREAM_QOS)
         else:
             ahead = self.values['lookahead_steps'] / self.values['rate']
@@ -113,8 +103,8 @@ class TrajectoryNode(Node):
             self.create_timer(self.values['publish_period'],
                               until_shutdown(self, self._on_timer))
             if self.values['start'] == 'now':
-                self._start(time.time_ns() + self.values['lookahead_steps'] * self.step_ns)
-        self.get_logger().info(self._describe(self.trajectory, self.values))
+                self._start(time.time_ns() + self.scheduler.lookahead_ns)
+        self.get_logger().info(self._describe(self.scheduler.trajectory, self.values))
         self.scheduling = enter_realtime_scheduling(self, self.values)
 
     @staticmethod
@@ -125,81 +115,55 @@ class TrajectoryNode(Node):
 
     def _check(self, values: dict[str, Any]) -> None:
         trajectory = trajectory_from(values)  # raises ValueError naming the parameter
-        if trajectory == self.path:
+        if trajectory == self.scheduler.path:
             return
         try:
             check_path(trajectory, arm_from(values), values['arm.elbow'], SWITCH_CHECK_STEP)
         except ValueError as error:
             raise ValueError(f'{describe_path(values)} is not reachable by the arm (arm.*) '
                              f'within its joint limits: {error}') from None
-        self._switch_to(trajectory, self.next_ns, values)
+        self._switch_to(trajectory, values)
 
-    def _switch_to(self, trajectory: RunTrajectory, at_ns: int | None,
-                   values: dict[str, Any]) -> None:
+    def _switch_to(self, trajectory: RunTrajectory, values: dict[str, Any]) -> None:
         """
-        Make ``trajectory`` the reference from stamp ``at_ns`` on (None: before the start).
+        Make ``trajectory`` the reference from the next unpublished stamp on.
 
-        The one place the path changes. Before the first reference the new path simply
-        replaces the old. Once references are out, the reference from ``at_ns`` (the next one
-        due) on is :class:`~resonant_ctrl.trajectory.SwitchedTrajectory`: a quintic cross-fade
-        over half a period of the new path into it, entered at the phase nearest the old path
-        over the blend, so position, velocity and acceleration are continuous. The new ω0 is
-        published now, before the reference stamped ``at_ns``: the analysis starts the
-        segment there (:func:`resonant_ctrl.analysis.table.omega0_segments`).
+        The one place the path changes (:meth:`ReferenceScheduler.switch_to`): a quintic
+        cross-fade over half a period of the new path into it, entered at the phase nearest
+        the old path over the blend, so position, velocity and acceleration are continuous;
+        before the first reference the new path simply replaces the old. The new ω0 is
+        published now, before the reference of the switch: the analysis starts the segment
+        there (:func:`resonant_ctrl.analysis.table.omega0_segments`).
         """
-        self.path = trajectory
-        started = at_ns is not None and (self.values['mode'] == 'lockstep'
-                                         or self.start_ns is not None)
-        if started:
-            assert at_ns is not None
-            t_s = (at_ns - (self.start_ns or 0)) * 1e-9
-            switched = SwitchedTrajectory(self.trajectory, trajectory, t_s)
-            self.trajectory = switched
-            where = f'blending from stamp {at_ns} ns over {switched.blend_duration:.3f} s'
-        else:
-            self.trajectory = trajectory
-            where = 'before the start'
-        self.previous = None
-        self.switches += 1
+        at_ns = self.scheduler.switch_to(trajectory)
+        switched = self.scheduler.trajectory
+        where = ('before the start' if not isinstance(switched, SwitchedTrajectory) else
+                 f'blending from stamp {at_ns} ns over {switched.blend_duration:.3f} s')
         self.get_logger().info(f'switched {where} to {self._describe(trajectory, values)}')
         self._publish_omega0()
 
     def _publish_omega0(self) -> None:
-        self.omega0_publisher.publish(Float64(data=self.trajectory.omega0))
+        self.omega0_publisher.publish(Float64(data=self.scheduler.trajectory.omega0))
 
-    def _publish(self, stamp_ns: int, t: float) -> None:
-        state = self.trajectory.state(t, self.previous)
-        self.previous = state
+    def _publish(self, release: Release) -> None:
+        if release.event == CLOCK_BACK:
+            self.get_logger().warning(f'/clock went back to {release.at_ns} ns: the references '
+                                      'restart from there')
+        elif release.event == CLOCK_JUMP:
+            what = (f'/clock jumped ahead to {release.at_ns} ns,' if self.lockstep else
+                    'the references fell')
+            self.get_logger().error(
+                f'{what} {release.behind_ns * 1e-9:.3f} s '
+                f'{"past the next reference" if self.lockstep else "behind the wall clock"}: '
+                'resynchronised there', throttle_duration_sec=1.0)
         point = self.point
-        set_stamp(point.header.stamp, stamp_ns)
-        point.point.x, point.point.y, point.point.z = state.position
-        self.publisher.publish(point)
-        self.published += 1
+        for stamp_ns, state in release.references:
+            set_stamp(point.header.stamp, stamp_ns)
+            point.point.x, point.point.y, point.point.z = state.position
+            self.publisher.publish(point)
 
     def _on_clock(self, msg: Clock) -> None:
-        now_ns = stamp_to_ns(msg.clock)
-        if self.next_ns is None or now_ns < self.next_ns - (
-                self.values['lookahead_steps'] + 1) * self.step_ns:
-            if self.next_ns is not None:
-                self.clock_restarts += 1
-                self.get_logger().warning(f'/clock went back to {now_ns} ns: the references '
-                                          'restart from there')
-            self.next_ns = now_ns  # first tick, or the clock went back: restart from here
-            self.previous = None
-        elif now_ns - self.next_ns > self.max_catch_up * self.step_ns and (
-                not self.end_ns or self.next_ns < self.end_ns):
-            self.clock_jumps += 1
-            self.get_logger().error(
-                f'/clock jumped ahead to {now_ns} ns, {(now_ns - self.next_ns) * 1e-9:.3f} s '
-                'past the next reference: resynchronised there', throttle_duration_sec=1.0)
-            self.next_ns = now_ns
-            self.previous = None
-        last_ns = now_ns + self.values['lookahead_steps'] * self.step_ns
-        if self.end_ns:
-            last_ns = min(last_ns, self.end_ns - 1)
-        while self.next_ns <= last_ns:
-            self._publish(self.next_ns, self.next_ns * 1e-9)
-            self.next_ns += self.step_ns
+        self._publish(self.scheduler.on_clock(stamp_to_ns(msg.clock)))
 
     def _graph_ready(self) -> bool:
         if not self.states_seen and self.state_reader is not None:
@@ -212,14 +176,12 @@ class TrajectoryNode(Node):
         if self.state_reader is not None:
             self.state_reader.destroy()
             self.state_reader = None
-        step = self.step_ns
-        self.start_ns = self.next_ns = -(-at_ns // step) * step
-        self.previous = None
-        self.get_logger().info(f'path starts at stamp {self.start_ns} ns')
+        start_ns = self.scheduler.start(at_ns)
+        self.get_logger().info(f'path starts at stamp {start_ns} ns')
 
     def _on_timer(self) -> None:
         now = time.time_ns()
-        if self.start_ns is None:
+        if self.scheduler.start_ns is None:
             if not self._graph_ready():
                 self.graph_since = None
                 self.get_logger().info(
@@ -231,31 +193,19 @@ class TrajectoryNode(Node):
                 self.graph_since = time.monotonic()
             if time.monotonic() - self.graph_since < self.values['start_delay']:
                 return
-            self._start(now + self.values['lookahead_steps'] * self.step_ns)
-        assert self.next_ns is not None and self.start_ns is not None
-        last_ns = now + self.values['lookahead_steps'] * self.step_ns
-        if self.end_ns:
-            last_ns = min(last_ns, self.start_ns + self.end_ns - 1)
-        if last_ns - self.next_ns > self.max_catch_up * self.step_ns:
-            self.clock_jumps += 1
-            self.get_logger().error(
-                f'the references fell {(last_ns - self.next_ns) * 1e-9:.3f} s behind the wall '
-                'clock: resynchronised there', throttle_duration_sec=1.0)
-            self.next_ns = last_ns - self.values['lookahead_steps'] * self.step_ns
-            self.previous = None
-        while self.next_ns <= last_ns:
-            self._publish(self.next_ns, (self.next_ns - self.start_ns) * 1e-9)
-            self.next_ns += self.step_ns
+            self._start(now + self.scheduler.lookahead_ns)
+        self._publish(self.scheduler.on_wall_clock(now))
 
     def _publish_diagnostics(self) -> None:
         level, message = DiagnosticStatus.OK, 'publishing'
-        if self.clock_jumps:
-            level, message = DiagnosticStatus.WARN, f'{self.clock_jumps} /clock jumps'
+        scheduler = self.scheduler
+        if scheduler.clock_jumps:
+            level, message = DiagnosticStatus.WARN, f'{scheduler.clock_jumps} /clock jumps'
         values: dict[str, Any] = {
-            'references_out': self.published, 'clock_restarts': self.clock_restarts,
-            'clock_jumps': self.clock_jumps, 'omega0': self.trajectory.omega0,
+            'references_out': scheduler.released, 'clock_restarts': scheduler.clock_restarts,
+            'clock_jumps': scheduler.clock_jumps, 'omega0': scheduler.trajectory.omega0,
             'path_kind': self.values['path.kind'], 'speed_law': self.values['speed.law'],
-            'path_switches': self.switches,
+            'path_switches': scheduler.switches,
             'rejected_parameter_changes': self.guard.rejected}
         values.update(self.scheduling.values())
         self.diagnostics.publish(diagnostics_array(self, 'reference', level, message, values))

@@ -5,9 +5,11 @@ At step k (time ``k ts``) the reference tip ``p_d(t_k)`` gives the joint setpoin
 motors' measured joint angles give the actual tip by FK, and the controllers answer with the
 voltages that the motors hold over ``[t_k, t_k+1)``; the controllers get the setpoint velocity
 that the ik node's setpoints carry (the backward difference), for the friction feedforward.
-The node graph computes exactly this in lockstep mode, so this module is both a fast design
-tool and the oracle of the graph tests; :func:`resonant_ctrl.study.simulate_config` runs it
-on a run configuration.
+The references, the setpoints and the answers come from the nodes' own cores
+(:class:`~resonant_ctrl.loop.reference.ReferenceScheduler`, :class:`~resonant_ctrl.loop.ik.
+IkCore`, :class:`~resonant_ctrl.loop.control.ControlCore`), so the node graph computes exactly
+this in lockstep mode: this module is both a fast design tool and the oracle of the graph
+tests; :func:`resonant_ctrl.study.simulate_config` runs it on a run configuration.
 """
 
 from __future__ import annotations
@@ -17,9 +19,12 @@ import math
 from typing import NamedTuple, Sequence
 
 import numpy as np
-from resonant_ctrl.controller.bank import BankSettings, ControllerBank
-from resonant_ctrl.controller.baseline import BaselineBank
+from resonant_ctrl.controller.bank import BankSettings
 from resonant_ctrl.kinematics.arm import ArmGeometry, Elbow
+from resonant_ctrl.loop.control import ControlCore
+from resonant_ctrl.loop.ik import IkCore
+from resonant_ctrl.loop.plant import LockstepPlant
+from resonant_ctrl.loop.reference import ReferenceScheduler
 from resonant_ctrl.sim.motor import JointDrives
 from resonant_ctrl.trajectory.switch import Trajectory
 
@@ -105,57 +110,38 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
         The signals.
 
     """
-    bank = ControllerBank(settings) if baseline is None else BaselineBank(baseline, settings)
     if retunes and baseline is not None:
         raise ValueError('retunes re-design the resonant controllers, not a baseline')
-    schedule = {change[0]: Retune(*change) for change in retunes}
     ts = settings.ts
-    if not 0.0 <= delay < ts:
-        raise ValueError(f'delay must be >= 0 and < ts = {ts} s, got {delay!r}')
-    u_previous = (0.0, 0.0, 0.0)
     ts_ns = int(round(ts * 1e9))
+    plant = LockstepPlant(motors, ts_ns, delay=delay)
+    control = ControlCore(baseline=baseline)
+    control.design(settings)
+    schedule = {change[0]: Retune(*change) for change in retunes}
+    ik = IkCore(arm, elbow)
     q0 = arm.inverse(trajectory.state(0.0).position, elbow=elbow) if start is None else start
     motors.reset_joints(list(q0))
     out = {name: np.empty((steps, 3)) for name in ('ref', 'act', 'qd', 'q', 'u', 'load')}
-    previous_state = None
-    q_prev = None
-    previous_setpoint: tuple[float, float, float] | None = None
-    zero = (0.0, 0.0, 0.0)
-    dt = ts_ns * 1e-9
+    references = ReferenceScheduler(trajectory, 1e9 / ts_ns, 0)  # ticked as /clock, no lookahead
+    stamp = plant.start()
     for k in range(steps):
-        t = (k * ts_ns) * 1e-9
-        state = trajectory.state(t, previous_state)
-        previous_state = state
-        qd = arm.inverse(state.position, elbow=elbow, q_prev=q_prev)
-        q_prev = qd
+        (_, state), = references.on_clock(stamp).references
+        setpoint = ik.setpoint(stamp, state.position)
         q = motors.measured_joint_positions
-        setpoint = (float(qd[0]), float(qd[1]), float(qd[2]))
         measured = (q[0], q[1], q[2])
-        # The setpoint velocity the ik node publishes: the backward difference (0 at first).
-        velocity = (zero if previous_setpoint is None else
-                    ((setpoint[0] - previous_setpoint[0]) / dt,
-                     (setpoint[1] - previous_setpoint[1]) / dt,
-                     (setpoint[2] - previous_setpoint[2]) / dt))
-        previous_setpoint = setpoint
         if k in schedule:
-            assert isinstance(bank, ControllerBank)
             change = schedule[k]
-            if change.settings != bank.settings:
-                bank = bank.retuned(change.settings)
+            control.design(change.settings)
             if change.reset:  # the design in force, its states zeroed: nothing to re-design
-                bank.reset()
-        u = bank.update(setpoint, measured, velocity)
+                control.reset()
+        u = control.cycle(stamp, setpoint.position, measured, setpoint.velocity)
         out['ref'][k] = state.position
-        out['act'][k] = arm.forward(measured)
-        out['qd'][k] = setpoint
+        out['act'][k] = ik.tip(measured)
+        out['qd'][k] = setpoint.position
         out['q'][k] = measured
         out['u'][k] = u
         out['load'][k] = motors.load_torques
-        if delay:
-            motors.step_segments((delay, ts - delay), (u_previous, u))
-            u_previous = (u[0], u[1], u[2])  # the bank reuses its output list
-        else:
-            motors.step(u)
+        stamp = plant.command(stamp, u).stamp_ns
     return LoopRun(np.arange(steps) * ts, out['ref'], out['act'], out['qd'], out['q'],
                    out['u'], out['load'])
 

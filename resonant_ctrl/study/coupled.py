@@ -43,7 +43,7 @@ def tip_error_by_joint(run: LoopRun, arm: ArmGeometry,
 
 def main(argv: list[str] | None = None) -> int:
     """Print the harmonics of the load torques and joint errors of the coupled model."""
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     from resonant_ctrl.config import load_run_config, parse_overrides
     from resonant_ctrl.study.simulation import simulate_run, tuned
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])

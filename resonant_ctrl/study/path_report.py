@@ -387,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import json
     import sys
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     parser = argparse.ArgumentParser(
         prog='python -m resonant_ctrl.study.path_report',
         description="Every path.kind x speed.law: the steady tip error of the paper's tuning, "

@@ -36,7 +36,8 @@ from typing import Any
 
 import numpy as np
 from resonant_ctrl.config.run import RunConfig
-from resonant_ctrl.controller.bank import ControllerBank, resolve_omega0
+from resonant_ctrl.controller.bank import BankSettings, resolve_omega0
+from resonant_ctrl.sim.closed_loop import Retune, simulate
 from resonant_ctrl.trajectory.switch import sample_motion, SwitchedTrajectory, Trajectory
 
 #: The issue's targets.
@@ -86,7 +87,7 @@ def simulate_switch(config: RunConfig, trajectory: Trajectory, steps: int,
     config
         The run: arm, elbow, motors, controller tuning, ``ts``.
     trajectory
-        The reference (any trajectory: :func:`sample_motion` evaluates it).
+        The reference (any :class:`~resonant_ctrl.trajectory.switch.Trajectory`).
     steps
         Number of samples of ``config.ts``.
     retune_at
@@ -107,35 +108,19 @@ def simulate_switch(config: RunConfig, trajectory: Trajectory, steps: int,
     ts = config.ts
     configured = config.controller.omega0
 
-    def settings(frequency: float) -> Any:
+    def settings(frequency: float) -> BankSettings:
         return config.controller.settings(config.plants, ts, resolve_omega0(configured,
                                                                             frequency))
 
-    bank = ControllerBank(settings(trajectory.omega0 if start_omega0 is None else start_omega0))
-    time = np.arange(steps) * ts
-    motion = sample_motion(trajectory, time)
-    arm, elbow = config.arm, config.elbow
-    motors = config.motor_bank()
-    motors.reset_joints([float(q) for q in arm.inverse(motion.position[0], elbow=elbow)])
+    first = settings(trajectory.omega0 if start_omega0 is None else start_omega0)
     retune_step = None if retune_at is None else max(0, int(math.ceil(retune_at / ts - 1e-9)))
-    voltage = np.empty((steps, 3))
-    measured = np.empty((steps, 3))
-    setpoints = np.empty((steps, 3))
-    q_prev = None
-    for k in range(steps):
-        if k == retune_step:
-            bank = bank.retuned(settings(trajectory.omega0 if omega0 is None else omega0))
-        qd = arm.inverse(motion.position[k], elbow=elbow, q_prev=q_prev)
-        q_prev = qd
-        setpoints[k] = qd
-        q = motors.measured_joint_positions
-        u = bank.update((float(qd[0]), float(qd[1]), float(qd[2])), q)
-        measured[k] = q[:3]
-        voltage[k] = u
-        motors.step(u)
-    actual = arm.forward_many(measured)
-    return SwitchRun(time, motion.position, motion.velocity, actual, setpoints, measured, voltage,
-                     retune_step)
+    retunes = [] if retune_step is None else [
+        Retune(retune_step, settings(trajectory.omega0 if omega0 is None else omega0))]
+    run = simulate(trajectory, config.arm, first, config.motor_bank(), steps,
+                   elbow=config.elbow, retunes=retunes)
+    motion = sample_motion(trajectory, run.time)
+    return SwitchRun(run.time, run.reference_tip, motion.velocity, run.actual_tip, run.setpoints,
+                     run.positions, run.voltages, retune_step)
 
 
 @dataclass(frozen=True)
@@ -376,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     import argparse
     import json
-    from resonant_ctrl.cli.run import default_config
+    from resonant_ctrl.config import default_config
     from resonant_ctrl.config.run import load_run_config
     from resonant_ctrl.trajectory.switch import DEFAULT_BLEND_PERIODS, ENTRY_MODES
     parser = argparse.ArgumentParser(prog='python -m resonant_ctrl.study.switching',

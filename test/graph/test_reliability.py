@@ -942,7 +942,7 @@ def test_run_reports_a_dead_node_stops_the_rest_and_keeps_the_bag(victim, tmp_pa
     try:
         # Control runs (the design, the logger recording the commands, the path started and
         # the loop closed), then two seconds more.
-        lines = wait_for_all(run, ['re-designed: omega0=', 'recording /motor_commands',
+        lines = wait_for_all(run, ['initial design: omega0=', 'recording /motor_commands',
                                    'the loop is closed'])
         for _ in range(2):  # progress lines come each second
             lines += wait_for_line(run, 'real-time factor', timeout=60)

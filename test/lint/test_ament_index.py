@@ -68,7 +68,7 @@ def test_ament_index_resolves_the_package_as_ros2_run_and_launch_do(prefix):
     share = Path(found['share'])
     assert share == prefix / 'share' / 'resonant_ctrl'
     assert found['launch'] == [str(share / 'launch' / 'tracking.launch.py')]
-    # What the launch file and resonant_ctrl.cli.run.default_config read from the share folder.
+    # What the launch file and resonant_ctrl.config.default_config read from the share folder.
     config = share / 'config' / 'tracking.yaml'
     assert config.read_bytes() == (ROOT / 'config' / 'tracking.yaml').read_bytes()
 

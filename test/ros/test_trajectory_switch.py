@@ -62,21 +62,21 @@ def set_values(node, **values):
 
 def test_a_path_switch_changes_the_references_and_republishes_omega0(node):
     default = load_run_config(CONFIG)
-    assert node.trajectory == default.trajectory
+    assert node.scheduler.trajectory == default.trajectory
     assert latest_omega0(node, default.trajectory.omega0) == default.trajectory.omega0
     ok, reason = set_values(node, path__kind='lemniscate', speed__law='cosine')
     assert ok, reason
     expected = load_run_config(CONFIG, {'/**': {'path.kind': 'lemniscate',
                                                 'speed.law': 'cosine'}}).trajectory
-    assert node.trajectory == expected
-    assert node.switches == 1
+    assert node.scheduler.trajectory == expected
+    assert node.scheduler.switches == 1
     assert latest_omega0(node, expected.omega0) == expected.omega0
     assert not math.isclose(expected.omega0, default.trajectory.omega0, rel_tol=1e-3)
-    node._publish(1_000_000, 1e-3)  # the next reference: on the new path
-    assert node.previous.position == expected.state(1e-3).position
+    first = node.scheduler.on_clock(1_000_000).references[0]  # the next reference: on the new path
+    assert first[1].position == expected.state(1e-3).position
     # Setting the same path again is no switch.
     ok, _ = set_values(node, path__kind='lemniscate')
-    assert ok and node.switches == 1
+    assert ok and node.scheduler.switches == 1
 
 
 @pytest.mark.parametrize('values, named, allowed', [
@@ -93,11 +93,11 @@ def test_a_path_switch_changes_the_references_and_republishes_omega0(node):
 ])
 def test_a_refused_change_names_the_parameter_and_keeps_the_old_path(
         node, values, named, allowed):
-    before = node.trajectory
+    before = node.scheduler.trajectory
     ok, reason = set_values(node, **values)
     assert not ok
     assert named in reason and allowed in reason, reason
-    assert node.trajectory is before and node.switches == 0
+    assert node.scheduler.trajectory is before and node.scheduler.switches == 0
     # rclpy's own range check (of the descriptor) comes before the node's guard.
     assert node.guard.rejected == (0 if allowed.startswith('Max') else 1)
     assert node.get_parameter('path.kind').value == 'ellipse'
@@ -117,14 +117,14 @@ def test_a_switch_after_the_start_blends_into_the_new_path_without_a_jump(node):
         clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 10**9)
         node._on_clock(clock)
 
-    step = node.step_ns
+    step = node.scheduler.step_ns
     for k in range(200):
         tick(k * step)
-    at_ns = node.next_ns  # the first reference not yet out
+    at_ns = node.scheduler.next_ns  # the first reference not yet out
     ok, reason = set_values(node, path__kind='circle')
     assert ok, reason
     new = load_run_config(CONFIG, {'/**': {'path.kind': 'circle'}}).trajectory
-    switched = node.trajectory
+    switched = node.scheduler.trajectory
     assert isinstance(switched, SwitchedTrajectory) and switched.new == new
     assert switched.switch_time == pytest.approx(at_ns * 1e-9, abs=1e-12)
     assert latest_omega0(node, new.omega0) == new.omega0

@@ -14,7 +14,7 @@ import sys
 
 import distributed
 import pytest
-from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.config import default_config
 from resonant_ctrl.study.tuning import sweep
 from support import ROOT
 

@@ -4,7 +4,7 @@ import math
 
 import pytest
 from resonant_ctrl.cli.main import main
-from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.config import default_config
 from resonant_ctrl.controller import MotorPlant, PAPER_T
 from resonant_ctrl.controller.baseline import (
     baseline_robustness, DiscretePid, lambda_baseline)

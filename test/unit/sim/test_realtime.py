@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from resonant_ctrl.config.run import load_run_config
 from resonant_ctrl.controller.setpoints import SetpointBuffer
+from resonant_ctrl.loop.plant import WallClockPlant
 from resonant_ctrl.scheduling import is_user_data_receiver, parse_cpus, select_threads
 from resonant_ctrl.sim.motor import MotorBank, MotorModel, PAPER_GAIN, PAPER_TIME_CONSTANT
-from resonant_ctrl.sim.wallclock import WallClockPlant
 from support import ROOT
 
 MS = 1_000_000

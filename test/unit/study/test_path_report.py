@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.config import default_config
 from resonant_ctrl.config.run import load_run_config
 from resonant_ctrl.study.path_report import (
     format_table, harmonic_fit, main, path_case, path_overrides)

@@ -12,7 +12,7 @@ import socket
 
 import pytest
 from resonant_ctrl.cli.main import main
-from resonant_ctrl.cli.run import default_config
+from resonant_ctrl.config import default_config
 from resonant_ctrl.config import load_run_config, parse_overrides
 from resonant_ctrl.study.tuning import best, check_scheduler_address, evaluate, sweep
 

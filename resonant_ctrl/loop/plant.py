@@ -1,8 +1,14 @@
 """
-The motor bank on the wall clock: the simulated arm of a realtime run, as a real arm lives.
+The motor simulator's core: the simulated arm stepped in lockstep, or on the wall clock.
 
-Time is an absolute grid of sample instants ``k ts`` (integer nanoseconds of the system clock,
-the time base of every stamp in a realtime graph). :meth:`WallClockPlant.advance` brings the
+:class:`LockstepPlant` is the lockstep protocol: the simulator owns time, publishes state k
+stamped ``k ts``, and advances only with the command stamped ``k ts``; any other command is
+dropped as out of order or from the future. :func:`resonant_ctrl.sim.closed_loop.simulate`
+steps its motors through the same class.
+
+:class:`WallClockPlant` is the simulated arm of a realtime run, as a real arm lives. Time is
+an absolute grid of sample instants ``k ts`` (integer nanoseconds of the system clock, the time
+base of every stamp in a realtime graph). :meth:`WallClockPlant.advance` brings the
 motors to the latest grid instant that has passed, however late it is called: a tick that
 comes late or not at all loses no simulated time, it only delays the measurement. A command
 is applied from the instant it arrived (:meth:`WallClockPlant.command`), as an amplifier
@@ -17,9 +23,84 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 from resonant_ctrl.sim.motor import JointDrives
+
+
+#: What :meth:`LockstepPlant.command` did: stepped (publish the next state), the last step of
+#: the run was taken, or the command was dropped.
+STEPPED = 'stepped'
+FINISHED = 'finished'
+OUT_OF_ORDER = 'out_of_order'
+FUTURE = 'future'
+
+
+class LockstepStep(NamedTuple):
+    """The outcome of a lockstep command, and the stamp of the state to publish next [ns]."""
+
+    outcome: str
+    stamp_ns: int
+
+
+class LockstepPlant:
+    """
+    The lockstep protocol around the motors: one step per command stamped like the state.
+
+    Parameters
+    ----------
+    motors
+        The motors, in their start state.
+    ts_ns
+        The sample time [ns].
+    total_steps
+        Steps of the run (0: unlimited): the command of the last one finishes it.
+    delay
+        Input delay [s], ``0 <= delay < ts``: command k applies from ``k ts + delay``, the one
+        before it until then (a realtime loop's answer time, for the closed-loop model; the
+        lockstep graph has none).
+
+    """
+
+    def __init__(self, motors: JointDrives, ts_ns: int, total_steps: int = 0,
+                 delay: float = 0.0) -> None:
+        """Start before step 0 (nothing published)."""
+        ts = motors.ts
+        if not 0.0 <= delay < ts:
+            raise ValueError(f'delay must be >= 0 and < ts = {ts} s, got {delay!r}')
+        self.motors = motors
+        self.ts_ns = ts_ns
+        self.total_steps = total_steps
+        self.delay = delay
+        self._segments = (delay, ts - delay)
+        self._previous: Sequence[float] = (0.0, 0.0, 0.0)
+        #: The step whose command is awaited, and whether state 0 is out.
+        self.step = 0
+        self.started = False
+        #: Commands dropped: not the current step's.
+        self.stale = 0
+
+    def start(self) -> int:
+        """Start the run: return the stamp of state 0 [ns], to publish."""
+        self.started = True
+        return 0
+
+    def command(self, stamp_ns: int, voltages: Sequence[float]) -> LockstepStep:
+        """Apply the command of the current step and advance, or drop any other."""
+        expected = self.step * self.ts_ns
+        if stamp_ns != expected or not self.started:
+            self.stale += 1
+            return LockstepStep(OUT_OF_ORDER if stamp_ns < expected else FUTURE, expected)
+        if self.delay:
+            self.motors.step_segments(self._segments, (self._previous, voltages))
+            self._previous = (voltages[0], voltages[1], voltages[2])
+        else:
+            self.motors.step(voltages)
+        self.step += 1
+        stamp = self.step * self.ts_ns
+        if self.total_steps and self.step >= self.total_steps:
+            return LockstepStep(FINISHED, stamp)
+        return LockstepStep(STEPPED, stamp)
 
 
 @dataclass

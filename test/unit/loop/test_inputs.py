@@ -3,7 +3,7 @@
 import itertools
 
 import pytest
-from resonant_ctrl.controller.loop import (
+from resonant_ctrl.loop.inputs import (
     CONTROL, Cycle, InputWatch, JOINT_STATES, LockstepPairing, NOTHING, SETPOINTS, ZERO_VOLTS)
 
 MS = 1_000_000
