@@ -84,11 +84,12 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
 
     def until(self, condition, what, timeout=30.0):
-        """Spin until ``condition()`` is true; fail naming ``what`` after ``timeout``."""
+        """Spin until ``condition()`` is true and return it; fail naming ``what`` after ``timeout``."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            if condition():
-                return
+            value = condition()
+            if value:
+                return value
             self.executor.spin_once(timeout_sec=0.01)
         raise AssertionError(f'timed out waiting for {what}')
 
@@ -518,10 +519,14 @@ def test_motor_sim_drops_bad_commands():
                     commands.publish(msg)
                 commands.publish(command(t, (1.0, -2.0, 3.0), [] if k == 3 else JOINTS))
             probe.until(lambda: len(probe.received['/joint_states']) > steps, 'the last state')
-            probe.until(lambda: 'dropped_commands_future' in values_of(
-                probe.status('motor_sim: simulation')), 'the simulator diagnostics')
+
+            def after_the_last_step():
+                # A status published before the last command was handled lacks later drops.
+                counts = values_of(probe.status('motor_sim: simulation'))
+                return counts if int(counts.get('steps', -1)) >= steps else None
+
+            counts = probe.until(after_the_last_step, 'the diagnostics after the last step')
             states = list(probe.received['/joint_states'])
-            counts = values_of(probe.status('motor_sim: simulation'))
     finally:
         kill_all(sim)
     values = effective_values(load_params_file(CONFIG), 'motor_sim')
