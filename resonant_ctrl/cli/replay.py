@@ -119,7 +119,7 @@ class _Player:
     def __init__(self, topics: dict[str, Any], args: argparse.Namespace) -> None:
         import rclpy
         from resonant_ctrl.nodes.common import rclpy_qos
-        from resonant_ctrl.nodes.mcap_logger import message_class
+        from resonant_ctrl.nodes.common import message_class
 
         self.rclpy = rclpy
         classes = {}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import signal
@@ -150,6 +151,25 @@ class ParameterGuard:
         self.node.get_logger().warning(f'rejected parameter change: {reason}; the old values '
                                        'stay')
         return SetParametersResult(successful=False, reason=reason)
+
+
+def message_class(type_name: str) -> Any:
+    """
+    Return the Python message class of ``pkg/msg/Type``.
+
+    Raises
+    ------
+    ValueError
+        If the name is malformed or the package is not importable.
+
+    """
+    parts = type_name.split('/')
+    if len(parts) != 3 or parts[1] != 'msg':
+        raise ValueError(f'not a message type name: {type_name!r}')
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f'message type {type_name} is not installed: {err}') from None
 
 
 def stamp_to_ns(stamp: Any) -> int:

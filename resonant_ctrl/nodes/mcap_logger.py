@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import importlib
 import threading
 import time
 from typing import Any, Iterator
@@ -53,7 +52,8 @@ from resonant_ctrl.bag.schemas import SchemaNotFoundError
 from resonant_ctrl.bag.writer import BagWriteError, BagWriter
 from resonant_ctrl.config import ConfigError, RunConfig
 from resonant_ctrl.config.record import read_run_record, RUN_CONFIG_RECORD
-from resonant_ctrl.nodes.common import declare_parameters, DIAGNOSTICS_QOS, rclpy_qos, run_node
+from resonant_ctrl.nodes.common import (
+    declare_parameters, DIAGNOSTICS_QOS, message_class, rclpy_qos, run_node)
 from resonant_ctrl.params import MCAP_LOGGER
 
 #: How long the recording thread waits for messages before it checks for shutdown [ns].
@@ -72,25 +72,6 @@ def planned_messages(config: RunConfig | None, namespace: str) -> LockstepPlan |
         return lockstep_plan(config, namespace)
     except (ConfigError, ValueError, KeyError, TypeError):
         return None
-
-
-def message_class(type_name: str) -> Any:
-    """
-    Return the Python message class of ``pkg/msg/Type``.
-
-    Raises
-    ------
-    ValueError
-        If the name is malformed or the package is not importable.
-
-    """
-    parts = type_name.split('/')
-    if len(parts) != 3 or parts[1] != 'msg':
-        raise ValueError(f'not a message type name: {type_name!r}')
-    try:
-        return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
-    except (ImportError, AttributeError) as err:
-        raise ValueError(f'message type {type_name} is not installed: {err}') from None
 
 
 def message_source(subscription: Any) -> Take:

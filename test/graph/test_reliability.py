@@ -84,7 +84,7 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
 
     def until(self, condition, what, timeout=30.0):
-        """Spin until ``condition()`` is true and return it; fail naming ``what`` after ``timeout``."""
+        """Spin until ``condition()`` holds and return its value; fail after ``timeout``."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             value = condition()

@@ -140,7 +140,7 @@ def _listen(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from resonant_ctrl.nodes.mcap_logger import message_class
+    from resonant_ctrl.nodes.common import message_class
 
     rclpy.init(args=[])
     node = rclpy.create_node('test_listener')

@@ -106,7 +106,7 @@ def _wait_publishers(node: Any, executor: Any, topic: str, timeout: float) -> bo
 
 
 def _subscribe_and_count(args: argparse.Namespace, on_message: Callable[[Any], None]) -> int:
-    from resonant_ctrl.nodes.mcap_logger import message_class
+    from resonant_ctrl.nodes.common import message_class
 
     context, node, executor = _participant(f'probe_{args.command}')
     found = _wait_publishers(node, executor, args.topic, args.timeout)
