@@ -27,7 +27,7 @@ import benchlib
 from benchlib import figure
 import mujoco
 from resonant_ctrl.config import load_run_config
-from resonant_ctrl.sim.closed_loop import simulate
+from resonant_ctrl.loop.closed_loop import simulate
 from resonant_ctrl.sim.motor import MotorBank
 from resonant_ctrl.sim.rigid_arm import RigidArmBank
 

@@ -9,6 +9,6 @@ The tracking loop without ROS: one core per node, shared by the nodes and the cl
 - :mod:`~resonant_ctrl.loop.plant`: the motor simulator's stepping, lockstep and wall clock.
 
 Each is driven by the contents of the messages and a clock passed in, and returns what to
-publish; the nodes convert messages and publish, and :func:`resonant_ctrl.sim.closed_loop.
+publish; the nodes convert messages and publish, and :func:`resonant_ctrl.loop.closed_loop.
 simulate` composes the same objects, so the graph and its oracle agree by construction.
 """

@@ -22,7 +22,7 @@ returning what to publish:
 - **Diagnostics as data**: :meth:`ControlCore.status` gives the level, the message and the
   values of ``/diagnostics``.
 
-:func:`resonant_ctrl.sim.closed_loop.simulate` runs this class too, so the graph and its
+:func:`resonant_ctrl.loop.closed_loop.simulate` runs this class too, so the graph and its
 oracle answer each cycle with the same code. Designs may come from another thread than the
 cycles (the node's executor beside its realtime loop thread): the controllers are replaced
 under a lock, between two cycles.
@@ -35,7 +35,6 @@ import threading
 import time
 from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
-from resonant_ctrl.config.run import bank_settings
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank, resolve_omega0
 from resonant_ctrl.controller.baseline import BaselineBank
 from resonant_ctrl.loop.inputs import (
@@ -44,6 +43,8 @@ from resonant_ctrl.loop.inputs import (
 __all__ = ['Answer', 'Command', 'ControlCore', 'Design', 'ERROR', 'OK', 'WARN']
 
 Joints = tuple[float, float, float]
+#: ``settings_of(values, omega0)``: the controllers' settings of parameter values and an ω0.
+SettingsOf = Callable[[Mapping[str, Any], float], BankSettings]
 
 #: Levels of :meth:`ControlCore.status`, the bytes of ``diagnostic_msgs/DiagnosticStatus``.
 OK, WARN, ERROR = 0, 1, 2
@@ -130,15 +131,21 @@ class ControlCore:
     baseline
         ``'pd'`` or ``'pid'``: the λ-tuned baseline controllers of the same settings
         (:class:`~resonant_ctrl.controller.baseline.BaselineBank`), which cannot re-design.
+    settings_of
+        ``settings_of(values, omega0)``: the settings that parameter values give for an ω0
+        (the configuration's :func:`resonant_ctrl.config.bank_settings`), for
+        :meth:`configure`; without it only :meth:`design` designs.
 
     """
 
     def __init__(self, lockstep: bool = True, stale_timeout: float = 0.2,
                  stale_action: str = 'zero',
                  clock: Callable[[], float] = time.monotonic,
-                 baseline: str | None = None) -> None:
+                 baseline: str | None = None,
+                 settings_of: SettingsOf | None = None) -> None:
         """Start without a design: nothing is answered until the first one."""
         self.lockstep = lockstep
+        self.settings_of = settings_of
         self.baseline = baseline
         self.bank: ControllerBank | BaselineBank | None = None
         #: The parameter values of the design in force, and the reference's ω0 [rad/s].
@@ -158,11 +165,11 @@ class ControlCore:
         self._nonfinite: tuple[float, ...] | None = None
 
     @classmethod
-    def from_values(cls, values: Mapping[str, Any],
+    def from_values(cls, values: Mapping[str, Any], settings_of: SettingsOf,
                     clock: Callable[[], float] = time.monotonic) -> ControlCore:
         """Return the core of the controller node's parameter values (not designed yet)."""
         return cls(values['mode'] == 'lockstep', values['stale_timeout'],
-                   values['stale_action'], clock)
+                   values['stale_action'], clock, settings_of=settings_of)
 
     @property
     def settings(self) -> BankSettings | None:
@@ -187,11 +194,13 @@ class ControlCore:
         Returns the change, or None (the same design, or ω0 still unknown). Raises
         ``ValueError`` with the reason when they give no valid design: then nothing changes.
         """
+        if self.settings_of is None:
+            raise TypeError('configure() needs the settings_of function (see ControlCore)')
         omega0 = self.omega0(values)
         if not math.isfinite(omega0):
             self.values = values
             return None
-        design = self.design(bank_settings(values, omega0), values)
+        design = self.design(self.settings_of(values, omega0), values)
         self.values = values
         return design
 

@@ -5,7 +5,7 @@ The ik node's core: the joint setpoint of each tip reference, and the tip of eac
 continuity of :meth:`~resonant_ctrl.kinematics.arm.ArmGeometry.inverse`) and gives the
 setpoint velocity by backward difference of the stamped positions (zero for the first setpoint,
 and after a restart), which the controllers' friction feedforward takes. The node publishes what
-it returns; :func:`resonant_ctrl.sim.closed_loop.simulate` runs the same object, so the graph
+it returns; :func:`resonant_ctrl.loop.closed_loop.simulate` runs the same object, so the graph
 and the oracle compute their setpoints with the same code.
 
 :class:`TipErrors` pairs each actual tip with the reference of its stamp for ``tip/error``: a

@@ -3,7 +3,7 @@ The motor simulator's core: the simulated arm stepped in lockstep, or on the wal
 
 :class:`LockstepPlant` is the lockstep protocol: the simulator owns time, publishes state k
 stamped ``k ts``, and advances only with the command stamped ``k ts``; any other command is
-dropped as out of order or from the future. :func:`resonant_ctrl.sim.closed_loop.simulate`
+dropped as out of order or from the future. :func:`resonant_ctrl.loop.closed_loop.simulate`
 steps its motors through the same class.
 
 :class:`WallClockPlant` is the simulated arm of a realtime run, as a real arm lives. Time is

@@ -18,7 +18,7 @@ evaluated at its own stamp, ``lookahead_steps`` ahead of a clock:
   replaces the old.
 
 The clock is an argument (integer nanoseconds); the node publishes what is returned and logs
-the clock events. :func:`resonant_ctrl.sim.closed_loop.simulate` takes its references from
+the clock events. :func:`resonant_ctrl.loop.closed_loop.simulate` takes its references from
 the same class, ticked like the lockstep graph's ``/clock``.
 """
 

@@ -48,6 +48,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from resonant_ctrl.bag import qos as qos_data
+from resonant_ctrl.config import bank_settings
 from resonant_ctrl.controller.bank import ControllerBank, OMEGA0_MAX
 from resonant_ctrl.loop.control import Answer, Command, ControlCore, Design
 from resonant_ctrl.loop.inputs import InputEvent, JOINT_STATES
@@ -79,7 +80,7 @@ class ControllerNode(Node):
         # node for the 0.4 s of the import.
         import scipy.optimize  # noqa: F401
         self.design_publisher = self.create_publisher(String, '~/design', DESIGNS_QOS)
-        self.core = ControlCore.from_values(self.values)
+        self.core = ControlCore.from_values(self.values, bank_settings)
         self.guard = ParameterGuard(self, CONTROLLER, self.values, self._configure)
         self.stats = LoopStatistics(self.values['ts'])
         #: Held by the loop around each cycle's statistics and by the diagnostics timer.

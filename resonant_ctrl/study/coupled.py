@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from resonant_ctrl.analysis.spectrum import steady_spectrum
 from resonant_ctrl.kinematics.arm import ArmGeometry
-from resonant_ctrl.sim.closed_loop import LoopRun
+from resonant_ctrl.loop.closed_loop import LoopRun
 
 
 def tip_error_by_joint(run: LoopRun, arm: ArmGeometry,

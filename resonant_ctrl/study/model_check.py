@@ -26,7 +26,7 @@ from typing import Sequence
 
 from resonant_ctrl.analysis.designs import Design
 from resonant_ctrl.config.run import bank_settings, RunConfig
-from resonant_ctrl.sim.closed_loop import Retune
+from resonant_ctrl.loop.closed_loop import Retune
 from resonant_ctrl.study.simulation import simulate_run
 
 #: A realtime loop that tracks more than this many times worse than its model failed. Normal

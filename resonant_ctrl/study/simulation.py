@@ -4,7 +4,7 @@ The closed loop of a run configuration, simulated without ROS (the graph's oracl
 :func:`simulate_run` takes the motors, the controllers, the tip path (``path.kind``,
 ``speed.law``), the arm and the start pose from one
 :class:`~resonant_ctrl.config.run.RunConfig`, the same values the nodes get, and runs
-:func:`resonant_ctrl.sim.closed_loop.simulate`.
+:func:`resonant_ctrl.loop.closed_loop.simulate`.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from typing import Any, Mapping, Sequence
 
 from resonant_ctrl.config.run import load_run_config, RunConfig
 from resonant_ctrl.controller.bank import BankSettings
+from resonant_ctrl.loop.closed_loop import LoopRun, Retune, simulate
 from resonant_ctrl.params import JOINTS
-from resonant_ctrl.sim.closed_loop import LoopRun, Retune, simulate
 
 
 def tuned(config: RunConfig, lambda_factor: float | None = None,
@@ -69,12 +69,12 @@ def simulate_run(config: RunConfig, loops: float, baseline: str | None = None,
     baseline
         ``'pd'`` or ``'pid'`` to simulate the λ-tuned baseline controllers instead.
     delay
-        Input delay of the loop [s] (:func:`~resonant_ctrl.sim.closed_loop.simulate`): the
+        Input delay of the loop [s] (:func:`~resonant_ctrl.loop.closed_loop.simulate`): the
         realtime graph's answer time.
     retunes
-        Re-designs ``(step, settings)`` and resets (:class:`~resonant_ctrl.sim.closed_loop.Retune`)
-        during the run
-        (:func:`~resonant_ctrl.sim.closed_loop.simulate`).
+        Re-designs ``(step, settings)`` and resets
+        (:class:`~resonant_ctrl.loop.closed_loop.Retune`) during the run
+        (:func:`~resonant_ctrl.loop.closed_loop.simulate`).
 
     Raises
     ------

@@ -6,8 +6,7 @@ import random
 
 import numpy as np
 import pytest
-from resonant_ctrl.config import default_config
-from resonant_ctrl.config import load_run_config
+from resonant_ctrl.config import bank_settings, default_config, load_run_config
 from resonant_ctrl.controller.bank import ControllerBank
 from resonant_ctrl.loop.control import ControlCore, ERROR, OK, WARN
 from resonant_ctrl.loop.inputs import JOINT_STATES, SETPOINTS
@@ -53,7 +52,7 @@ def summary(cycles=10, missed=0, late=0):
 
 
 def test_the_reference_omega0_designs_when_the_parameter_is_zero(config):
-    core = ControlCore()
+    core = ControlCore(settings_of=bank_settings)
     assert core.configure(controller_values(config, omega0=0.0)) is None  # ω0 unknown
     assert core.bank is None
     design = core.reference_omega0(2.0)
@@ -63,14 +62,14 @@ def test_the_reference_omega0_designs_when_the_parameter_is_zero(config):
 
 
 def test_the_configured_omega0_wins_over_the_reference(config):
-    core = ControlCore()
+    core = ControlCore(settings_of=bank_settings)
     core.configure(controller_values(config, omega0=1.5))
     assert core.reference_omega0(4.0) is None  # not the ω0 that counts: no re-design
     assert core.settings.omega0 == 1.5
 
 
 def test_a_failed_design_changes_nothing(config):
-    core = ControlCore()
+    core = ControlCore(settings_of=bank_settings)
     good = controller_values(config, omega0=0.0)
     core.configure(good)
     core.reference_omega0(2.0)
@@ -86,7 +85,7 @@ def test_a_failed_design_changes_nothing(config):
 
 
 def test_a_redesign_is_bumpless_and_records_the_last_answered_stamp(config):
-    retuned, kept = ControlCore(), ControlCore()
+    retuned, kept = ControlCore(settings_of=bank_settings), ControlCore(settings_of=bank_settings)
     for core in (retuned, kept):
         core.configure(controller_values(config))
         for k in range(50):
@@ -101,10 +100,10 @@ def test_a_redesign_is_bumpless_and_records_the_last_answered_stamp(config):
 
 
 def test_reset_zeroes_the_design_in_force(config):
-    core = ControlCore()
+    core = ControlCore(settings_of=bank_settings)
     assert core.reset() is None  # nothing designed yet
     core.configure(controller_values(config))
-    fresh = ControlCore()
+    fresh = ControlCore(settings_of=bank_settings)
     fresh.configure(controller_values(config))
     for k in range(20):
         core.cycle(k * MS, *inputs(k))
@@ -117,7 +116,7 @@ def test_reset_zeroes_the_design_in_force(config):
 
 
 def test_the_cycle_is_the_controller_bank(config):
-    core = ControlCore()
+    core = ControlCore(settings_of=bank_settings)
     core.configure(controller_values(config))
     bank = ControllerBank(core.settings)
     for k in range(200):
@@ -127,7 +126,8 @@ def test_the_cycle_is_the_controller_bank(config):
 def test_the_lockstep_messages_give_the_cycles_of_the_simulation(config):
     # The node feeds setpoints and states one message at a time, in any order; the closed-loop
     # simulation calls cycle() with both. They answer with the same voltages.
-    messages, simulation = ControlCore(), ControlCore()
+    messages = ControlCore(settings_of=bank_settings)
+    simulation = ControlCore(settings_of=bank_settings)
     messages.configure(controller_values(config))
     simulation.configure(controller_values(config))
     order = random.Random(7)
@@ -151,7 +151,7 @@ def test_the_lockstep_messages_give_the_cycles_of_the_simulation(config):
 
 
 def test_lockstep_cycles_wait_for_the_first_design(config):
-    core = ControlCore()
+    core = ControlCore(settings_of=bank_settings)
     core.configure(controller_values(config, omega0=0.0))
     for k in range(3):
         setpoint, state, velocity = inputs(k)
@@ -164,7 +164,7 @@ def test_lockstep_cycles_wait_for_the_first_design(config):
 
 
 def test_a_nonfinite_output_goes_out_as_zero_volts_and_resets(config):
-    core = ControlCore()
+    core = ControlCore(settings_of=bank_settings)
     core.configure(controller_values(config))
     setpoint, state, velocity = inputs(0)
     core.cycle(0, setpoint, state, velocity)
@@ -173,7 +173,7 @@ def test_a_nonfinite_output_goes_out_as_zero_volts_and_resets(config):
     assert command.voltages == [0.0, 0.0, 0.0] and not command.safe
     assert command.nonfinite is not None and not math.isfinite(sum(command.nonfinite))
     assert core.nonfinite_outputs == 1
-    fresh = ControlCore()
+    fresh = ControlCore(settings_of=bank_settings)
     fresh.configure(controller_values(config))
     assert list(core.cycle(2 * MS, *inputs(2))) == list(fresh.cycle(2 * MS, *inputs(2)))
     assert core.status(summary())[2]['nonfinite_outputs'] == 1
@@ -184,7 +184,7 @@ def test_a_nonfinite_output_goes_out_as_zero_volts_and_resets(config):
 
 def realtime_core(config, clock, stale_action='zero'):
     values = controller_values(config, mode='realtime', stale_action=stale_action)
-    core = ControlCore.from_values(values, clock)
+    core = ControlCore.from_values(values, bank_settings, clock)
     core.configure(values)
     return core
 
@@ -235,7 +235,7 @@ def test_stale_states_call_for_one_zero_command_at_the_last_stamp(config):
 
 
 def test_status_levels(config):
-    core = ControlCore()
+    core = ControlCore(settings_of=bank_settings)
     assert core.status(summary())[:2] == (WARN, 'waiting for omega0')
     core.configure(controller_values(config))
     assert core.status(summary(cycles=0))[:2] == (WARN, 'no cycles in this period')
@@ -246,7 +246,7 @@ def test_status_levels(config):
 
 
 def test_a_baseline_cannot_be_redesigned(config):
-    core = ControlCore(baseline='pd')
+    core = ControlCore(baseline='pd', settings_of=bank_settings)
     core.design(config.bank_settings())
     assert core.settings == config.bank_settings()
     with pytest.raises(ValueError, match='baseline'):

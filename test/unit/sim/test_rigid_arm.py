@@ -40,8 +40,8 @@ from resonant_ctrl.config import load_run_config
 from resonant_ctrl.config.files import ConfigError
 from resonant_ctrl.kinematics.arm import ArmGeometry
 from resonant_ctrl.kinematics.urdf import frame_poses, LINK_NAMES
+from resonant_ctrl.loop.closed_loop import simulate
 from resonant_ctrl.loop.plant import WallClockPlant
-from resonant_ctrl.sim.closed_loop import simulate
 from resonant_ctrl.sim.motor import MotorBank
 from resonant_ctrl.sim.rigid_arm import rigid_arm_mjcf, RigidArmBank
 from resonant_ctrl.sim.rigid_body import gravity_torques, link_inertias, RigidArmParameters

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from resonant_ctrl.kinematics.arm import ArmGeometry
-from resonant_ctrl.sim.closed_loop import LoopRun
+from resonant_ctrl.loop.closed_loop import LoopRun
 from resonant_ctrl.study.coupled import tip_error_by_joint
 
 

@@ -77,7 +77,7 @@ def test_loops_after_a_path_switch_are_left_unchecked_and_said_so(config):
 
 def test_a_reset_is_modelled_at_its_cycle(config):
     from resonant_ctrl.analysis.designs import re_designs
-    from resonant_ctrl.sim.closed_loop import Retune
+    from resonant_ctrl.loop.closed_loop import Retune
     t0 = 1_797_000_000_000_000_000
     design, step = _retune(config, t0, 1.5)
     reset = replace(design, what='reset after the cycle stamped ...', reset=True)
