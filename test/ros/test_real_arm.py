@@ -1,5 +1,5 @@
 """
-The controller against a robot: config/real_arm.yaml, the README's stand-alone example.
+The controller against a robot: config/real_arm.yaml, docs/ros2.md's stand-alone example.
 
 A real controller process, and a peer with the upstream message types and default QoS in the
 roles of a ros2_control robot: a joint_state_broadcaster (``sensor_msgs/JointState`` at
