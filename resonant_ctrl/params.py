@@ -19,6 +19,7 @@ from resonant_ctrl.controller.discrete import ANTI_WINDUP_MODES
 from resonant_ctrl.controller.discretize import METHODS
 from resonant_ctrl.controller.friction import DEFAULT_FRICTION_VELOCITY, FRICTION_SHAPES
 from resonant_ctrl.controller.plant import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
+from resonant_ctrl.omega0 import OMEGA0_MAX
 
 if TYPE_CHECKING:  # the trajectory and the arm are imported where they are built
     from resonant_ctrl.kinematics.arm import ArmGeometry
@@ -426,7 +427,7 @@ CONTROLLER = [MODE] + _joint_plant_specs() + [
               'friction such as the frictionloss of MuJoCo; docs/design.md), x = (qdot_setpoint + '
               'friction_lead qddot_setpoint) / v_s', choices=FRICTION_SHAPES),
     ParamSpec('omega0', 0.0, 'resonant frequency; 0 = take it from /trajectory/omega0',
-              'rad/s', low=0.0, high=1000.0),
+              'rad/s', low=0.0, high=OMEGA0_MAX),
     ParamSpec('ts', 1e-3, 'controller sample time', 's', low=1e-5, high=0.1, read_only=True),
     ParamSpec('method', 'tustin_prewarp', 'discretisation method', choices=METHODS),
     ParamSpec('harmonics', 1, 'number of resonant pairs, at k omega0 for k = 1..H: 1 = the '

@@ -35,6 +35,7 @@ from resonant_ctrl.analysis.table import (
 )
 from resonant_ctrl.analysis.timing import Stats, timing_report, TimingReport
 from resonant_ctrl.bag.reader import Progress
+from resonant_ctrl.omega0 import period_from_omega0
 
 
 @dataclass
@@ -165,7 +166,7 @@ def analyze(path: str | os.PathLike, period_s: float | None = None,
     # Loops by the period in force: one segment per ω0 change (--period: one segment).
     changes = omega0_segments(run, aligned.t0_ns) if period_s is None else []
     if changes:
-        period = 2 * math.pi / changes[0].omega0_rad_s
+        period = period_from_omega0(changes[0].omega0_rad_s)
     table = tracking_table(aligned, period, source, changes)
     return Analysis(run=run, aligned=aligned, table=table,
                     timing=timing_report(run, late_threshold_s),

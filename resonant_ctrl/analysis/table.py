@@ -38,6 +38,7 @@ import numpy as np
 from resonant_ctrl import paper
 from resonant_ctrl.bag.reader import BagReader, MissingTopicsError, Progress, Series, TopicInfo
 from resonant_ctrl.config.record import recorded_arm, RUN_CONFIG_RECORD
+from resonant_ctrl.omega0 import omega0_from_period, period_from_omega0
 from resonant_ctrl.params import GRAPH_ABSOLUTE_TOPICS, graph_topic
 
 #: Table 1 of the paper, maximum tip error per loop [mm]: loop 1, then loops 2, 3, 4, 5 ...
@@ -191,7 +192,7 @@ def trajectory_period(run: RunData, override_s: float | None = None) -> tuple[fl
     if not (omega0 > 0 and math.isfinite(omega0)):
         raise ValueError(f'{run.names.omega0} holds ω0 = {omega0}, not a positive frequency; '
                          'pass the trajectory period with --period')
-    return 2 * math.pi / omega0, run.names.omega0
+    return period_from_omega0(omega0), run.names.omega0
 
 
 @dataclass(frozen=True)
@@ -595,7 +596,7 @@ class TrackingTable:
     @property
     def omega0_rad_s(self) -> float:
         """Return the fundamental frequency 2π / period [rad/s]."""
-        return 2 * math.pi / self.period_s
+        return omega0_from_period(self.period_s)
 
     def to_dict(self) -> dict[str, Any]:
         """Return plain data for JSON (NaN becomes ``None``)."""
@@ -655,12 +656,13 @@ def tracking_table(aligned: Aligned, period_s: float, period_source: str = '',
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     t0 = aligned.t0_ns
     first = [c for c in changes if c.start_ns <= t0]
-    starts = [SegmentStart(t0, 2 * math.pi / period_s, first[-1].publish_ns if first else None)]
+    starts = [SegmentStart(t0, omega0_from_period(period_s),
+                           first[-1].publish_ns if first else None)]
     starts += [c for c in changes if c.start_ns > t0]
     segments = []
     for index, segment in enumerate(starts):
         start = (segment.start_ns - t0) * 1e-9
-        period = period_s if index == 0 else 2 * math.pi / segment.omega0_rad_s
+        period = period_s if index == 0 else period_from_omega0(segment.omega0_rad_s)
         end = (starts[index + 1].start_ns - t0) * 1e-9 if index + 1 < len(starts) else math.inf
         # As many loops as reach the segment's end (or the last stamp, for the last one).
         span = (last if math.isinf(end) else math.nextafter(end, -math.inf)) - start

@@ -28,9 +28,9 @@ import numpy as np
 
 from resonant_ctrl.controller import (
     default_tracking_gain, design_resonant, design_robustness, DiscreteResonant, discretize,
-    METHODS, MotorPlant, omega0_from_period, ResonantDesign, Robustness)
+    METHODS, MotorPlant, ResonantDesign, Robustness)
 from resonant_ctrl.controller.presets import PRESETS
-
+from resonant_ctrl.omega0 import omega0_from_period, period_from_omega0
 from resonant_ctrl.params import JOINTS
 
 
@@ -208,7 +208,7 @@ def format_human(data: dict[str, Any], design: ResonantDesign) -> str:
         f'Plant      G(s) = {design.plant.K:.6g} / (s ({t:.6g} s + 1))',
         f'Tuning     lambda = {design.lam:.6g} s ({design.lam / t:.4g} T), '
         f'omega0 = {design.omega0:.6g} rad/s (omega0² = {design.omega0 ** 2:.6g}, '
-        f'period {2 * math.pi / design.omega0:.6g} s), harmonics {design.harmonics}',
+        f'period {period_from_omega0(design.omega0):.6g} s), harmonics {design.harmonics}',
         'etas       ' + ', '.join(f'{e:.6g}' for e in data['etas']),
         '',
         'C(s), zpk form (eq. 9)',

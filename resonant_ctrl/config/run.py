@@ -27,11 +27,11 @@ from typing import Any, Mapping, Sequence
 from resonant_ctrl.config.files import (
     BUILTIN_PARAMETERS, check_sections, check_value, ConfigError, flatten, load_params_file,
     node_sections, overrides_document, parse_params, set_parameter)
-from resonant_ctrl.controller.bank import (
-    BankSettings, ControllerBank, JointTuning, resolve_omega0)
+from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
 from resonant_ctrl.controller.friction import coulomb_voltages, DEFAULT_FRICTION_VELOCITY
 from resonant_ctrl.controller.plant import MotorPlant
 from resonant_ctrl.kinematics.arm import ArmGeometry, Elbow, JointLimitError, UnreachableError
+from resonant_ctrl.omega0 import resolve_omega0
 from resonant_ctrl.params import (
     arm_from, command_indices, defaults, GRAPH_NODES, JOINTS, NODE_PARAMETERS,
     PATH_KIND_PARAMETERS, SHARED_PARAMETERS, spec_table, trajectory_from)

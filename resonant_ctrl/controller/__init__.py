@@ -11,7 +11,7 @@ Typical use::
 """
 
 from resonant_ctrl.controller.design import (
-    closed_form_etas, design_resonant, Etas, omega0_from_period, ParallelForm, ResonantDesign,
+    closed_form_etas, design_resonant, Etas, ParallelForm, ResonantDesign,
     solve_etas)
 from resonant_ctrl.controller.discrete import (
     ANTI_WINDUP_MODES, default_tracking_gain, DiscreteController)
@@ -22,6 +22,7 @@ from resonant_ctrl.controller.plant import (
     MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T)
 from resonant_ctrl.controller.robustness import (
     design_robustness, loop_robustness, Peak, Robustness)
+from resonant_ctrl.omega0 import omega0_from_period
 
 __all__ = [
     'ANTI_WINDUP_MODES', 'closed_form_etas', 'DEFAULT_METHOD', 'DEFAULT_TS',

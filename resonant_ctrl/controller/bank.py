@@ -25,21 +25,6 @@ from resonant_ctrl.controller.friction import (
 from resonant_ctrl.controller.plant import MotorPlant
 from resonant_ctrl.controller.robustness import design_robustness, Robustness
 
-#: Highest fundamental frequency a controller is designed for [rad/s] (the ``omega0``
-#: parameter and the ``/trajectory/omega0`` topic share it).
-OMEGA0_MAX = 1000.0
-
-
-def resolve_omega0(configured: float, reference: float) -> float:
-    """
-    Return the fundamental frequency the controllers are designed for [rad/s].
-
-    The one rule of the package: the configured ``omega0`` when it is > 0, else the
-    reference's (the ellipse's ``2 pi / period``, or ``/trajectory/omega0`` in the graph;
-    NaN while it is unknown).
-    """
-    return float(configured) if configured > 0.0 else float(reference)
-
 
 @dataclass(frozen=True)
 class JointTuning:

@@ -452,8 +452,3 @@ def _exact_design(plant: MotorPlant, lam: float, omega0: float,
     return ResonantDesign(plant=plant, lam=lam, omega0=omega0, etas=etas,
                           num=etas.numerator(), den=den, lag_factor=(q1, q0),
                           harmonics=harmonics)
-
-
-def omega0_from_period(period: float) -> float:
-    """Return the fundamental ``2π / period`` [rad/s] of a periodic reference."""
-    return 2.0 * math.pi / require_positive('period', period)

@@ -35,10 +35,11 @@ import threading
 import time
 from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
-from resonant_ctrl.controller.bank import BankSettings, ControllerBank, resolve_omega0
+from resonant_ctrl.controller.bank import BankSettings, ControllerBank
 from resonant_ctrl.controller.baseline import BaselineBank
 from resonant_ctrl.loop.inputs import (
     CONTROL, InputEvent, InputWatch, LockstepPairing, ZERO_VOLTS)
+from resonant_ctrl.omega0 import resolve_omega0
 
 __all__ = ['Answer', 'Command', 'ControlCore', 'Design', 'ERROR', 'OK', 'WARN']
 

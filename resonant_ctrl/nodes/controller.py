@@ -49,7 +49,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from resonant_ctrl.bag import qos as qos_data
 from resonant_ctrl.config import bank_settings
-from resonant_ctrl.controller.bank import ControllerBank, OMEGA0_MAX
+from resonant_ctrl.controller.bank import ControllerBank
 from resonant_ctrl.loop.control import Answer, Command, ControlCore, Design
 from resonant_ctrl.loop.inputs import InputEvent, JOINT_STATES
 from resonant_ctrl.monitoring import DropCounter, joint_positions, joint_problem, StampGate
@@ -57,6 +57,7 @@ from resonant_ctrl.nodes.common import (
     declare_parameters, DESIGNS_QOS, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
     enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, rclpy_qos,
     release, run_node, set_stamp, stamp_to_ns, stream_qos, TakenSubscription)
+from resonant_ctrl.omega0 import OMEGA0_MAX
 from resonant_ctrl.params import command_indices, CONTROLLER, JOINTS
 from resonant_ctrl.scheduling import RealtimeStatus
 from resonant_ctrl.timing import LoopStatistics

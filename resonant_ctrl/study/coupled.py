@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from resonant_ctrl.analysis.spectrum import steady_spectrum
 from resonant_ctrl.kinematics.arm import ArmGeometry
 from resonant_ctrl.loop.closed_loop import LoopRun
+from resonant_ctrl.omega0 import omega0_from_period
 
 
 def tip_error_by_joint(run: LoopRun, arm: ArmGeometry,
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     run = simulate_run(config, 3)
     assert run.load_torques is not None
     period = config.period
-    omega0 = 2 * np.pi / period
+    omega0 = omega0_from_period(period)
     spectrum = steady_spectrum(3, omega0, [(3, 2 * period, 3 * period)],
                                ('joint1', 'joint2', 'joint3'), run.time, run.load_torques,
                                run.time, run.setpoints - run.positions, args.count)

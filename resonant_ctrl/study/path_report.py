@@ -25,6 +25,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 from resonant_ctrl.config.run import load_run_config, RunConfig
+from resonant_ctrl.omega0 import omega0_from_period
 from resonant_ctrl.study.simulation import simulate_run, tuned
 from resonant_ctrl.study.tuning import best, Candidate, sweep
 
@@ -263,7 +264,7 @@ def steady_fit(config: RunConfig, lambda_factor: float, harmonics: int, loops: f
     period = run_config.period
     rows = (run.time >= period - 1e-12) & (run.time < 2.0 * period - 1e-12)
     error_mm = (run.actual_tip[rows] - run.reference_tip[rows]) * 1e3
-    return harmonic_fit(run.time[rows], error_mm, 2.0 * math.pi / period, count)
+    return harmonic_fit(run.time[rows], error_mm, omega0_from_period(period), count)
 
 
 def path_case(config: RunConfig | str | os.PathLike, kind: str, law: str,

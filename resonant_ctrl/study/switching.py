@@ -36,8 +36,9 @@ from typing import Any
 
 import numpy as np
 from resonant_ctrl.config.run import RunConfig
-from resonant_ctrl.controller.bank import BankSettings, resolve_omega0
+from resonant_ctrl.controller.bank import BankSettings
 from resonant_ctrl.loop.closed_loop import Retune, simulate
+from resonant_ctrl.omega0 import resolve_omega0
 from resonant_ctrl.trajectory.switch import sample_motion, SwitchedTrajectory, Trajectory
 
 #: The issue's targets.

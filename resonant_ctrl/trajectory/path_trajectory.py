@@ -14,6 +14,7 @@ from typing import NamedTuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from resonant_ctrl.omega0 import omega0_from_period
 from resonant_ctrl.trajectory.ellipse import Ellipse, TipState
 from resonant_ctrl.trajectory.paths import Path
 from resonant_ctrl.trajectory.speed import SpeedLaw
@@ -95,7 +96,7 @@ class PathTrajectory:
     @property
     def omega0(self) -> float:
         """Fundamental angular frequency ``2 pi / period`` [rad/s]."""
-        return math.tau / self.period
+        return omega0_from_period(self.period)
 
     def sample(self, t: ArrayLike) -> PathSamples:
         """
