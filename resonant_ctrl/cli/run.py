@@ -19,7 +19,7 @@ configuration's closed loop with the recorded answer delay
 (:func:`resonant_ctrl.study.model_check.check_tracking`). After a lockstep run of a planned
 length the bag is checked: every step's reference, setpoint, state and command, and every
 ``/clock`` tick, once and in order (:mod:`resonant_ctrl.analysis.integrity`); a bag that misses
-any fails the run (exit 1).
+any fails the run (exit 1). The checks are :mod:`resonant_ctrl.study.run_checks`.
 """
 
 from __future__ import annotations
@@ -29,14 +29,16 @@ import os
 from pathlib import Path
 import sys
 import tempfile
-from typing import Any
+from typing import TYPE_CHECKING
 
 from resonant_ctrl.config import default_config, parse_overrides
-from resonant_ctrl.config.run import RunConfig
-from resonant_ctrl.graph import GraphPlan, plan_graph, Supervisor
+from resonant_ctrl.graph import plan_graph, Supervisor
 from resonant_ctrl.graph.plan import SKIPPABLE_NODES
 from resonant_ctrl.graph.transport import describe_transport
 from resonant_ctrl.params import MODES
+
+if TYPE_CHECKING:  # the checks import the analysis and the model: only after a run
+    from resonant_ctrl.study.run_checks import RunCheck
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -108,80 +110,31 @@ def run(args: argparse.Namespace) -> int:
         if warning:
             print(f'[run] warning: {warning}')
         code = Supervisor(plan).run()
+    from resonant_ctrl.study.run_checks import (
+        check_lockstep_steps, check_realtime_bag, check_realtime_tracking, recorded_figures)
     if args.bag is not None:
         _report_bag(args.bag)
         if code == 0:
-            code = _check_steps(args.bag, plan)
+            code = _verdict(check_lockstep_steps(args.bag, plan.config, plan.namespace))
     if code == 0 and args.bag is not None:
         if args.no_analysis:
-            code = _check_realtime(args.bag, plan.config) if args.mode == 'realtime' else 0
+            code = (_verdict(check_realtime_bag(args.bag, plan.config))
+                    if args.mode == 'realtime' else 0)
         else:
             code = _analyse(args.bag, args.report)  # fails a realtime run off the wall clock
             if code == 0 and args.mode == 'realtime':
-                code = _check_tracking(plan.config,
-                                       *_recorded_figures(_report_dir(args), args.bag))
+                code = _verdict(check_realtime_tracking(
+                    plan.config, *recorded_figures(_report_dir(args), args.bag)))
             if code == 0:
                 _write_frames(args.bag)
     return code
 
 
-def _check_realtime(bag: Path, config: RunConfig) -> int:
-    """Realtime without the analysis: the time-base and the tracking checks from the bag."""
-    from resonant_ctrl.analysis.table import align, load_run, trajectory_period, tracking_table
-    from resonant_ctrl.analysis.timing import control_timing, time_base
-    run = load_run(bag)
-    base = time_base(run)
-    problem = base.problem() if base is not None else ''
-    if problem:
-        print(f'[run] FAILED: the simulated arm did not keep the wall clock: {problem}')
-        return 1
-    from resonant_ctrl.analysis.designs import recorded_designs
-    aligned = align(run)
-    table = tracking_table(aligned, *trajectory_period(run))
-    control = control_timing(run)
-    latency = control.latency_us if control is not None else None
-    return _check_tracking(config, [loop.max_error_mm for loop in table.loops],
-                           latency.p50 * 1e-6 if latency is not None else 0.0,
-                           recorded_designs(run), aligned.t0_ns)
-
-
-def _recorded_figures(report: Path, bag: Path) -> tuple[list[float], float, Any, int]:
-    """Return a report's max tip error per loop [mm], median latency [s], designs and t0."""
-    import json
-    from resonant_ctrl.analysis.designs import bag_designs
-    data = json.loads((report / 'report.json').read_text(encoding='utf-8'))
-    latency = ((data['timing'].get('control') or {}).get('latency_us') or {}).get('p50')
-    return ([loop['max_error_mm'] for loop in data['table']['loops']],
-            latency * 1e-6 if latency is not None else 0.0, bag_designs(bag),
-            int(data['table']['t0_ns']))
-
-
-def _check_tracking(config: RunConfig, measured_mm: list[float], delay_s: float,
-                    designs: Any = (), t0_ns: int = 0) -> int:
-    """Realtime: fail (1) when the loop tracked far worse than its model (re-tunes included)."""
-    from resonant_ctrl.analysis.designs import re_designs
-    from resonant_ctrl.study.model_check import check_tracking
-    check = check_tracking(config, measured_mm, delay_s, designs=re_designs(designs, t0_ns),
-                           t0_ns=t0_ns)
-    for loop, what in check.retunes:
-        if what.startswith('reset'):
-            print(f'[run] controller reset in loop {loop} ({what}): the model resets at the same '
-                  'cycle')
-        else:
-            print(f'[run] re-tuned in loop {loop} ({what}): the model re-designs at the same '
-                  'cycle')
-    if check.unchecked:
-        print(f'[run] not checked against the model {check.unchecked}')
-    problem = check.problem()
-    if problem:
-        print(f'[run] FAILED: the realtime loop did not track as its configuration does: '
-              f'{problem}')
-        return 1
-    if check.measured_mm:
-        print('[run] realtime tracking within its model: ' + ', '.join(
-            f'loop {k} {got:.4g} mm (model {model:.4g})' for k, (got, model) in
-            enumerate(zip(check.measured_mm, check.model_mm), start=1)))
-    return 0
+def _verdict(check: RunCheck) -> int:
+    """Print a check's lines; return the exit code it gives (0 or 1)."""
+    for line in check.lines:
+        print(line)
+    return 0 if check.passed else 1
 
 
 def _report_dir(args: argparse.Namespace) -> Path:
@@ -204,22 +157,6 @@ def _report_bag(bag: Path) -> None:
     if truncated:
         print(f'[run] the bag {bag} was not closed cleanly: {count} messages are readable '
               '(up to its last complete chunk)')
-
-
-def _check_steps(bag: Path, graph: GraphPlan) -> int:
-    """Lockstep: fail (1) unless the bag holds every planned message of the step topics."""
-    from resonant_ctrl.analysis.integrity import check_lockstep_bag, lockstep_plan
-    plan = lockstep_plan(graph.config, graph.namespace)
-    if plan is None or not plan.topics:
-        return 0
-    problems = check_lockstep_bag(bag, plan)
-    for problem in problems:
-        print(f'[run] FAILED: the lockstep bag {bag} is incomplete: {problem}')
-    if problems:
-        return 1
-    print('[run] the bag holds every step of the run: ' + ', '.join(
-        f'{plan.expected_count(t)} on {t}' for t in plan.topics))
-    return 0
 
 
 def _write_frames(bag: Path) -> None:

@@ -109,17 +109,19 @@ def test_lockstep_stamps_are_not_checked_against_the_wall_clock(tmp_path):
 # -- the tracking of a realtime run against its model ---------------------------------------
 
 
-def test_a_realtime_bag_tracking_like_its_model_passes_and_one_far_worse_fails(tmp_path, capsys):
-    from resonant_ctrl.cli.run import _check_realtime
+def test_a_realtime_bag_tracking_like_its_model_passes_and_one_far_worse_fails(tmp_path):
     from resonant_ctrl.config.run import load_run_config
+    from resonant_ctrl.study.run_checks import check_realtime_bag
     config = load_run_config(ROOT / 'config' / 'tracking.yaml')
     fine = write_synthetic_run(tmp_path / 'fine', loops=2.2, wall_stamps=True).path
-    assert _check_realtime(fine, config) == 0
-    assert 'realtime tracking within its model: loop 1' in capsys.readouterr().out
+    check = check_realtime_bag(fine, config)
+    assert check.passed
+    assert any('realtime tracking within its model: loop 1' in line for line in check.lines)
     # 30 times the error: loop 1 (0.54 mm of transient) becomes 16 mm, as a saturating loop.
     bad = write_synthetic_run(tmp_path / 'bad', loops=2.2, wall_stamps=True,
                               error_scale=30.0).path
-    assert _check_realtime(bad, config) == 1
-    out = capsys.readouterr().out
-    assert '[run] FAILED: the realtime loop did not track as its configuration does: loop 1' \
-        in out, out
+    check = check_realtime_bag(bad, config)
+    assert not check.passed
+    assert check.lines[-1].startswith(
+        '[run] FAILED: the realtime loop did not track as its configuration does: loop 1'), \
+        check.lines
