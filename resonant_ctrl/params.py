@@ -564,6 +564,11 @@ MOTOR_SIM = [MODE] + _joint_plant_specs() + TIP_PATH + ARM + [
               's', low=0.0, high=1e6),
     ParamSpec('timeout', 10.0, 'lockstep: give up when a command has not arrived after this '
               'long (wall clock)', 's', low=0.01, high=3600.0),
+    ParamSpec('first_command_timeout', 60.0, 'realtime: give up (exit code 3) when no command '
+              'has arrived this long after the first sample: the loop never closed (the '
+              'controller is not running, or its /joint_states subscription never matched the '
+              "simulator's publisher) and the run would otherwise wait for ever", 's', low=0.01,
+              high=3600.0),
     ParamSpec('clock_every', 10, 'lockstep: publish /clock every this many steps (the nodes '
               'on sim time then see it advance in these increments; the trajectory looks far '
               'enough ahead). 1 = every step, at a cost of one callback per node per step',
@@ -639,6 +644,14 @@ MCAP_LOGGER = [
               'joint); empty = none', read_only=True),
     ParamSpec('diagnostics_period', 1.0, 'period of the /diagnostics counts', 's', low=0.01,
               high=60.0, read_only=True),
+    ParamSpec('middleware_priority', 1, "SCHED_FIFO priority of the middleware's threads of "
+              "the recorder (Fast DDS's receive, event and send threads; the recording "
+              "thread and the rest stay on normal scheduling), below the graph's: they then "
+              'keep up with the 1 kHz streams beside normal load such as the ROS tools, and '
+              'a preempted one never holds the discovery lock that every received message '
+              'needs (docs/performance.md); 0 = normal scheduling. Not in a lockstep run, '
+              'where the graph itself runs on normal scheduling', low=0, high=99,
+              read_only=True),
 ]
 
 NODE_PARAMETERS: dict[str, list[ParamSpec]] = {

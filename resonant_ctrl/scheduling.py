@@ -94,8 +94,9 @@ def _thread_name(tid: int) -> str:
 
 
 #: Which threads :func:`set_fifo` gives the policy: every thread of the process; the loop's
-#: thread (the caller's) and the middleware's receive threads of user data; the loop's only.
-THREAD_SETS = ('all', 'loop', 'main')
+#: thread (the caller's) and the middleware's receive threads of user data; the loop's only;
+#: the middleware's own threads (Fast DDS's ``dds.*``: receive, event, send, discovery).
+THREAD_SETS = ('all', 'loop', 'main', 'middleware')
 #: Fast DDS's port numbers (RTPS 2.x 9.6.1.1): port = PB + DG domain + offset, offset 0 and 1
 #: the multicast discovery and user ports, 10 + 2 p and 11 + 2 p participant p's unicast ones.
 _PORT_BASE, _DOMAIN_GAIN = 7400, 250
@@ -133,6 +134,7 @@ def select_threads(which: str) -> list[int]:
     threads of user data (:func:`is_user_data_receiver`): the two a state crosses on its way
     into the loop. Discovery, the middleware's event thread and every helper stay on normal
     scheduling, as ros2_control keeps everything but its update thread there.
+    ``middleware``: every thread Fast DDS started (named ``dds.*``), none of Python's.
 
     Raises
     ------
@@ -149,6 +151,8 @@ def select_threads(which: str) -> list[int]:
     own = threading.get_native_id()
     if which == 'main':
         return [own]
+    if which == 'middleware':
+        return [tid for tid in threads if _thread_name(tid).startswith('dds.')]
     domain = _domain_id()
     return [tid for tid in threads
             if tid == own or is_user_data_receiver(_thread_name(tid), domain)]

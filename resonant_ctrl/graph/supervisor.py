@@ -54,7 +54,7 @@ def describe_exit(code: int) -> str:
             return f'was killed by {signal.Signals(-code).name}'
         except ValueError:
             return f'was killed by signal {-code}'
-    meaning = {2: ' (invalid configuration)', 3: ' (lockstep timeout)'}.get(code, '')
+    meaning = {2: ' (invalid configuration)', 3: ' (timeout: see its ERROR line)'}.get(code, '')
     return f'exited with code {code}{meaning}'
 
 

@@ -28,7 +28,8 @@ import socket
 import tempfile
 from typing import Mapping, Sequence
 
-__all__ = ['describe_transport', 'graph_transport', 'localhost_profile']
+__all__ = ['builtin_udp_transport', 'describe_transport', 'graph_transport',
+           'localhost_profile']
 
 #: The profile's name, also the start of its file name (how :func:`describe_transport` knows it).
 PROFILE_NAME = 'resonant_ctrl_localhost_udp'
@@ -37,6 +38,12 @@ PROFILE_NAME = 'resonant_ctrl_localhost_udp'
 ANNOUNCEMENT_NS = 250_000_000
 #: How many participants per host the initial peers reach (rmw_fastrtps's LOCALHOST value).
 MAX_INITIAL_PEERS_RANGE = 32
+#: The socket buffer a graph participant asks for [bytes]; Linux grants twice
+#: min(this, ``net.core.rmem_max``). The system default (208 KiB) holds about 40 ms of the
+#: graph's 1 kHz streams at one reader: the recorder, at normal priority, lost messages
+#: whenever the ROS tools beside a realtime run kept it off the CPU longer than that
+#: (docs/performance.md, "The recorder beside the tools").
+SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
 
 
 def localhost_profile(peers: Sequence[str] = ()) -> str:
@@ -59,6 +66,7 @@ def localhost_profile(peers: Sequence[str] = ()) -> str:
         <transport_id>udp</transport_id>
         <type>UDPv4</type>
         <maxInitialPeersRange>{MAX_INITIAL_PEERS_RANGE}</maxInitialPeersRange>
+        <receiveBufferSize>{SOCKET_BUFFER_BYTES}</receiveBufferSize>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="{PROFILE_NAME}" is_default_profile="true">
@@ -94,6 +102,27 @@ def _static_peers(value: str) -> list[str]:
     return peers
 
 
+def builtin_udp_transport(limits: Sequence[int | None] = ()) -> str:
+    """
+    Return ``FASTDDS_BUILTIN_TRANSPORTS`` for UDPv4 with :data:`SOCKET_BUFFER_BYTES` sockets.
+
+    Fast DDS refuses the whole transport when ``sockets_size`` exceeds what the OS allows, so
+    the size is capped by ``limits`` (default: ``net.core.rmem_max`` and ``wmem_max``; a
+    limit that cannot be read counts as no limit).
+    """
+    if not limits:
+        limits = [_sysctl(f'/proc/sys/net/core/{name}') for name in ('rmem_max', 'wmem_max')]
+    size = min([SOCKET_BUFFER_BYTES, *(limit for limit in limits if limit)])
+    return f'UDPv4?sockets_size={size}'
+
+
+def _sysctl(path: str) -> int | None:
+    try:
+        return int(Path(path).read_text(encoding='ascii').split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def _write_profile(text: str) -> Path:
     """Write ``text`` once under the temporary folder, named by its content; return the path."""
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -122,7 +151,7 @@ def graph_transport(env: Mapping[str, str]) -> dict[str, str]:
         return {'FASTDDS_DEFAULT_PROFILES_FILE': str(profile),
                 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT'}
     if discovery in ('SUBNET', 'SYSTEM_DEFAULT') and 'FASTDDS_BUILTIN_TRANSPORTS' not in env:
-        return {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
+        return {'FASTDDS_BUILTIN_TRANSPORTS': builtin_udp_transport()}
     return {}
 
 
@@ -132,6 +161,6 @@ def describe_transport(env: Mapping[str, str]) -> str:
     if Path(profile).name.startswith(PROFILE_NAME):
         return 'LOCALHOST (UDPv4, no shared memory)'
     discovery = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if env.get('FASTDDS_BUILTIN_TRANSPORTS') == 'UDPv4':
+    if env.get('FASTDDS_BUILTIN_TRANSPORTS', '').split('?')[0] == 'UDPv4':
         return f'{discovery} (UDPv4, no shared memory)'
     return discovery

@@ -55,6 +55,7 @@ from resonant_ctrl.config.record import read_run_record, RUN_CONFIG_RECORD
 from resonant_ctrl.nodes.common import (
     declare_parameters, DIAGNOSTICS_QOS, message_class, rclpy_qos, run_node)
 from resonant_ctrl.params import MCAP_LOGGER
+from resonant_ctrl.scheduling import set_fifo
 
 #: How long the recording thread waits for messages before it checks for shutdown [ns].
 _WAIT_NS = 100_000_000
@@ -199,6 +200,21 @@ class McapLoggerNode(Node):
         except BaseException:
             self._close_bag()
             raise
+        self._schedule_middleware(values['middleware_priority'])
+
+    def _schedule_middleware(self, priority: int) -> None:
+        """Put Fast DDS's threads on ``SCHED_FIFO priority`` (not in lockstep); log it."""
+        if not priority or (self.run_config is not None and self.run_config.mode == 'lockstep'):
+            return
+        done, total, error = set_fifo(priority, 'middleware')
+        logger = self.get_logger()
+        if done:
+            logger.info(f"scheduling: the middleware's threads SCHED_FIFO {priority} ({done} "
+                        f'of {total} threads), the recording thread normal')
+        if error:
+            logger.warning(f"SCHED_FIFO {priority} for the middleware's threads refused "
+                           f'({error}): needs CAP_SYS_NICE or an rtprio limit; going on with '
+                           'normal scheduling')
 
     def _start(self, metadata: dict[str, str]) -> None:
         values = self.values

@@ -341,6 +341,14 @@ class MotorSimNode(Node):
             if self.total_steps and self.step >= self.total_steps:
                 self._finish()
                 return
+        elif time.monotonic() - self.wall_start > self.values['first_command_timeout']:
+            self.get_logger().error(
+                f'no {self.resolve_topic_name("motor_commands")} message '
+                f'{self.values["first_command_timeout"]:g} s after the first sample '
+                '(first_command_timeout): the loop never closed; is the controller running, '
+                f'and subscribed to {self.state_publisher.topic_name}?')
+            request_stop(self, EXIT_TIMEOUT)
+            return
         self._publish_state(plant.now_ns)
         plant.published()
         self._progress()

@@ -7,6 +7,7 @@ simulation of the same configuration (the oracle). A second run checks determini
 """
 
 from pathlib import Path
+import re
 
 import numpy as np
 import pytest
@@ -147,6 +148,11 @@ def test_realtime_tracks_on_the_wall_clock(tmp_path):
                            '--no-analysis', timeout=180, check=False)
     assert 'finished:' in result.stdout, result.stdout[-3000:] + result.stderr[-3000:]
     assert '[run] scheduling: ' in result.stdout
+    # The recorder's middleware threads on SCHED_FIFO (its receive threads among them), its
+    # Python on normal scheduling (docs/performance.md, "The recorder beside the tools").
+    middleware = re.search(r"mcap_logger.*scheduling: the middleware's threads SCHED_FIFO 1 "
+                           r'\((\d+) of (\d+) threads\)', result.stdout)
+    assert middleware and 3 <= int(middleware[1]) < int(middleware[2]), result.stdout[-3000:]
     analysis = analyze(bag)
     errors = [loop.max_error_mm for loop in analysis.table.loops]
     assert len(errors) == 3, result.stdout

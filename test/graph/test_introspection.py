@@ -14,6 +14,7 @@ happened (the open part of issue 18: docs/performance.md), fail and name it. Tim
 
 import json
 import os
+import re
 import signal
 
 from support.probes import SCRIPT as PROBES
@@ -51,7 +52,11 @@ def test_services_answer_and_the_loop_holds_while_tools_look(tmp_path):
     # On a loaded machine a realtime run can still fail (before the graph left Fast DDS's
     # shared memory, every tool joining stalled it for 0.33 s: docs/performance.md); such a
     # run must fail and say why, never pass with a wrong result.
-    check_realtime_verdict(code, output, loops, 0.05)
+    tracked = check_realtime_verdict(code, output, loops, 0.05)
+    # The recorder, on normal scheduling beside the tools, received every message: its sockets
+    # and its FIFO middleware threads hold what the tools keep it from for a while.
+    if tracked:
+        assert re.search(r'mcap_logger: closed .*; lost in transport 0,', output), output[-3000:]
     calls = json.loads((tmp_path / 'params.json').read_text())
     assert calls['failures'] == [], calls['failures']
     for kind in ('wait', 'get', 'list', 'describe', 'set'):

@@ -820,6 +820,25 @@ def test_lockstep_simulator_names_the_missing_topic_when_the_controller_dies():
         kill_all(*processes.values())
 
 
+
+def test_realtime_simulator_gives_up_when_the_loop_never_closes(tmp_path):
+    # No controller: the simulator samples (no subscriber awaited) and no command ever comes.
+    # The run must end, naming what is missing, not wait for ever (a DDS match that never
+    # happened did that once: docs/performance.md).
+    domain = domain_id()
+    params = tmp_path / 'alone.yaml'  # after the config: the node's own entries win
+    params.write_text('motor_sim:\n  ros__parameters:\n    mode: realtime\n'
+                      '    wait_for_subscribers: 0\n    first_command_timeout: 2.0\n'
+                      '    rt_priority: 0\n')
+    simulator = start_node('motor_sim', '--params-file', str(params), domain=domain)
+    try:
+        output, _ = simulator.communicate(timeout=120)
+        assert simulator.returncode == 3, output
+        assert 'no /motor_commands message 2 s after the first sample' in output, output
+        assert 'the loop never closed' in output
+    finally:
+        kill_all(simulator)
+
 # -- case 2: run-time parameter changes ---------------------------------------------------------
 
 INVALID_CHANGES = [
@@ -1093,7 +1112,7 @@ def test_node_environment_keeps_discovery_on_this_host_by_default(monkeypatch):
     monkeypatch.setenv('ROS_DOMAIN_ID', '7')
     env = node_environment(None)
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET' and env['ROS_DOMAIN_ID'] == '7'
-    assert env['FASTDDS_BUILTIN_TRANSPORTS'] == 'UDPv4'
+    assert env['FASTDDS_BUILTIN_TRANSPORTS'].startswith('UDPv4?sockets_size=')
     launch = (ROOT / 'launch' / 'tracking.launch.py').read_text()
     assert "SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE'" in launch
     assert "default_value='LOCALHOST'" in launch

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import types
 
+import mujoco  # noqa: F401  (its glfw binding runs a process once, at its first import)
 import pytest
 
 

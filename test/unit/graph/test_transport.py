@@ -6,7 +6,9 @@ import xml.etree.ElementTree as ElementTree
 import pytest
 
 from resonant_ctrl.graph.environment import node_environment
-from resonant_ctrl.graph.transport import describe_transport, graph_transport, localhost_profile
+from resonant_ctrl.graph.transport import (
+    builtin_udp_transport, describe_transport, graph_transport, localhost_profile,
+    SOCKET_BUFFER_BYTES)
 
 NS = {'dds': 'http://www.eprosima.com'}
 
@@ -38,6 +40,18 @@ def test_the_profile_is_rmws_localhost_discovery_without_shared_memory():
                                     'dds:leaseAnnouncement', NS)
     assert (announcement.find('dds:sec', NS).text, announcement.find('dds:nanosec', NS).text) == (
         '0', '250000000')
+    # Sockets that hold more than the system's 208 KiB (Fast DDS lowers it to what the OS
+    # allows): a reader at normal priority loses nothing while the tools hold it off the CPU.
+    assert root.find('.//dds:transport_descriptor/dds:receiveBufferSize', NS).text == str(
+        SOCKET_BUFFER_BYTES)
+
+
+def test_the_builtin_transport_asks_for_large_sockets_within_the_os_limits():
+    assert builtin_udp_transport([None, None]) == f'UDPv4?sockets_size={SOCKET_BUFFER_BYTES}'
+    # Fast DDS refuses the transport when sockets_size exceeds rmem_max or wmem_max.
+    assert builtin_udp_transport([212992, 8 << 20]) == 'UDPv4?sockets_size=212992'
+    assert builtin_udp_transport([64 << 20, 64 << 20]) == (
+        f'UDPv4?sockets_size={SOCKET_BUFFER_BYTES}')
 
 
 def test_localhost_becomes_the_profile_and_keeps_the_static_peers():
@@ -59,7 +73,7 @@ def test_a_static_peer_that_does_not_resolve_is_refused_by_name():
 
 def test_other_ranges_take_the_builtin_udp_transport_and_the_users_choice_stays():
     assert graph_transport({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}) == {
-        'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
+        'FASTDDS_BUILTIN_TRANSPORTS': builtin_udp_transport()}
     assert graph_transport({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
                             'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'}) == {}
     assert graph_transport({'FASTDDS_DEFAULT_PROFILES_FILE': '/etc/mine.xml'}) == {}
@@ -67,6 +81,8 @@ def test_other_ranges_take_the_builtin_udp_transport_and_the_users_choice_stays(
     assert describe_transport({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
                                'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}) == (
         'SUBNET (UDPv4, no shared memory)')
+    assert describe_transport({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', **graph_transport(
+        {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'})}) == 'SUBNET (UDPv4, no shared memory)'
     assert describe_transport({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}) == 'SUBNET'
 
 

@@ -6,6 +6,7 @@ scheduling, the realtime plant against the closed loop. Real-time scheduling of 
 the time-base check of a recording: ``test/ros/test_realtime.py``.
 """
 
+import ctypes
 import math
 import os
 import threading
@@ -187,8 +188,33 @@ def test_the_loop_thread_set_is_this_thread_and_the_receivers():
     assert select_threads('main') == [threading.get_native_id()]
     assert threading.get_native_id() in select_threads('loop')
     assert set(select_threads('loop')) <= set(select_threads('all'))
-    with pytest.raises(ValueError, match='must be one of all, loop, main'):
+    with pytest.raises(ValueError, match='must be one of all, loop, main, middleware'):
         select_threads('every')
+
+
+def test_the_middleware_set_is_the_threads_fast_dds_named():
+    libc = ctypes.CDLL(None, use_errno=True)  # this process's own symbols: libc's prctl
+    named, release = threading.Event(), threading.Event()
+    ids = {}
+
+    def thread(name: bytes) -> None:
+        libc.prctl(15, name, 0, 0, 0)  # PR_SET_NAME: what Fast DDS does to its threads
+        ids[name] = threading.get_native_id()
+        named.set() if len(ids) == 2 else None
+        release.wait(30)
+
+    threads = [threading.Thread(target=thread, args=(n,)) for n in (b'dds.udp.7411', b'work')]
+    for t in threads:
+        t.start()
+    try:
+        assert named.wait(30)
+        chosen = select_threads('middleware')
+        assert ids[b'dds.udp.7411'] in chosen
+        assert ids[b'work'] not in chosen and threading.get_native_id() not in chosen
+    finally:
+        release.set()
+        for t in threads:
+            t.join()
 
 
 def test_cpus_are_checked_against_the_machine():
