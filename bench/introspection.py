@@ -91,9 +91,13 @@ VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
     'no-fifo': ('normal scheduling in every node (rt_priority 0)', {},
                 [a for node in ('trajectory', 'ik', 'controller', 'motor_sim')
                  for a in ('-p', f'{node}:rt_priority:=0')]),
+    'recorder-normal': ("the recorder's middleware threads on normal scheduling "
+                        '(middleware_priority 0), as before', {},
+                        ['-p', 'mcap_logger:middleware_priority:=0']),
 }
 
 _GAP = re.compile(r'max_command_gap=([0-9.]+) ms')
+_LOST = re.compile(r'mcap_logger: closed .*; lost in transport (\d+)')
 _LAG = re.compile(r'max_lag=([0-9.]+) ms')
 
 
@@ -165,6 +169,7 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
         loop_errors = [loop['max_error_mm'] for loop in table['loops']]
     gap = _GAP.search(text)
     lag = _LAG.search(text)
+    lost = _LOST.search(text)
     params = results.get('params') or {}
     times = params.get('times_s') or {}
     answers = [t for kind, ts in times.items() if kind != 'wait' for t in ts]
@@ -184,6 +189,8 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
         'service_discovery_max_s': max(waits) if waits else None,
         'hz_received': (results.get('hz') or {}).get('received'),
         'churn_joins': (results.get('churn') or {}).get('joins'),
+        'recorder_lost': int(lost.group(1)) if lost else None,
+        'recorder_killed': 'mcap_logger was killed' in text,
         'probe_failures': params.get('failures', []),
         'run_tail': lines[-3:],
     }
@@ -200,6 +207,7 @@ def summarise(runs: list[dict[str, Any]], variant: str) -> list[dict[str, Any]]:
     waits = [r['service_discovery_max_s'] for r in mine
              if r.get('service_discovery_max_s') is not None]
     calls = sum(r['service_calls'] or 0 for r in mine)
+    lost = [r['recorder_lost'] for r in mine if r.get('recorder_lost') is not None]
     unanswered = sum(r['service_unanswered'] or 0 for r in mine)
     prefix = f'{variant}: ' if variant != 'default' else ''
     return [
@@ -218,6 +226,10 @@ def summarise(runs: list[dict[str, Any]], variant: str) -> list[dict[str, Any]]:
         figure(f'{prefix}slowest discovery of the services', max(waits) if waits else None, 's',
                target=ANSWER_TARGET_S,
                note="a new participant finding /controller's services, as ros2 param does"),
+        figure(f'{prefix}messages the recorder lost, worst run', max(lost) if lost else None,
+               'messages', target=0,
+               note=f'{sum(n > 0 for n in lost)} of {len(lost)} runs lost some; recorder '
+                    f"killed at the stop in {sum(r.get('recorder_killed', False) for r in mine)}"),
     ]
 
 

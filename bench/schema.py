@@ -222,9 +222,11 @@ OUTPUTS: dict[str, Output] = {
         figures=('runs failing their check or a loop >= 2 above the paper',
                  'loop >= 2 max tip error, worst run', 'longest gap of /motor_commands, worst run',
                  'stale events in the logs', 'service calls unanswered',
-                 'slowest service answer', 'slowest discovery of the services'),
+                 'slowest service answer', 'slowest discovery of the services',
+                 'messages the recorder lost, worst run'),
         details=('tools', 'loops', 'variants', 'runs/*/exit_code', 'runs/*/loop_max_mm',
-                 'runs/*/max_command_gap_s', 'runs/*/service_calls')),
+                 'runs/*/max_command_gap_s', 'runs/*/service_calls',
+                 'runs/*/recorder_lost')),
     'realtime_levers': Output(
         # Patterns: ``--only`` picks the variants (bench/smoke.py runs two).
         figures=tuple(f'*: {label}' for label in (

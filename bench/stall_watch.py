@@ -11,6 +11,12 @@ Two diagnostics used by hand beside ``bench/introspection.py --keep DIR`` (as ro
     Follows ``DIR/*.log`` (introspection's run logs, written as they come); at each stale-input
     line it writes the native stacks of every thread of the controller, ik and motor_sim
     (``eu-stack -p``, Debian's elfutils) to ``DIR/stacks_N_<node>.txt``.
+``udp DIR SECONDS``
+    Every 0.2 s, the UDP datagrams each socket of the graph and the probes dropped
+    (``/proc/net/udp``, its ``drops`` column, sockets found through ``/proc/<pid>/fd``) and the
+    bytes waiting in each, written to ``DIR/udp.txt`` as they come. A graph process whose
+    socket stays fuller than 100 kB for 0.6 s has a receive thread that does not read: its
+    native stacks go to ``DIR/udp_stacks_N_<node>.txt`` (once per process).
 """
 
 from __future__ import annotations
@@ -27,6 +33,10 @@ from resonant_ctrl.status import STALE_INPUT
 #: A wake-up this late is reported [s].
 LATE_S = 0.005
 NODES = ('nodes.controller', 'nodes.ik', 'nodes.motor_sim')
+GRAPH = (*NODES, 'nodes.mcap_logger', 'nodes.trajectory')
+#: A socket holding more than this many bytes for :data:`FULL_SAMPLES` samples is not read.
+FULL_BYTES = 100_000
+FULL_SAMPLES = 3
 
 
 def holes(seconds: float) -> int:
@@ -84,6 +94,69 @@ def stacks(folder: Path, seconds: float) -> int:
     return 0
 
 
+def _udp_sockets() -> dict[str, tuple[str, int, int]]:
+    """Return inode: (local address, datagrams dropped, bytes queued) of every UDP socket."""
+    found = {}
+    for line in Path('/proc/net/udp').read_text().splitlines()[1:]:
+        fields = line.split()
+        found[fields[9]] = (fields[1], int(fields[-1]), int(fields[4].split(':')[1], 16))
+    return found
+
+
+def _socket_owners() -> dict[str, tuple[int, str]]:
+    """Return inode: (pid, short name) of the sockets of the graph's and the probes' processes."""
+    owners = {}
+    for entry in filter(str.isdigit, os.listdir('/proc')):
+        try:
+            command = Path(f'/proc/{entry}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+            if '--ros-args' not in command and 'probes.py' not in command:
+                continue
+            name = next((n.split('.')[1] for n in GRAPH if n in command),
+                        command.split('probes.py')[-1].split()[0] if 'probes.py' in command
+                        else 'other')
+            for fd in os.listdir(f'/proc/{entry}/fd'):
+                target = os.readlink(f'/proc/{entry}/fd/{fd}')
+                if target.startswith('socket:['):
+                    owners[target[8:-1]] = (int(entry), name)
+        except OSError:
+            continue
+    return owners
+
+
+def udp(folder: Path, seconds: float) -> int:
+    """Log the drops and full queues of the graph's UDP sockets; dump a stuck one's stacks."""
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(97))
+    folder.mkdir(parents=True, exist_ok=True)
+    counted = {inode: drops for inode, (_, drops, _) in _udp_sockets().items()}
+    full: dict[str, int] = {}
+    dumped: set[int] = set()
+    end = time.monotonic() + seconds
+    with open(folder / 'udp.txt', 'a', encoding='utf-8', buffering=1) as log:
+        while time.monotonic() < end:
+            owners = _socket_owners()
+            for inode, (local, drops, queued) in _udp_sockets().items():
+                if inode not in owners:
+                    continue
+                pid, name = owners[inode]
+                if drops > counted.get(inode, 0):
+                    log.write(f'{time.strftime("%H:%M:%S")} {name} {pid} {local} dropped '
+                              f'{drops - counted.get(inode, 0)}, {queued} bytes queued\n')
+                counted[inode] = drops
+                full[inode] = full.get(inode, 0) + 1 if queued > FULL_BYTES else 0
+                if full[inode] >= FULL_SAMPLES and pid not in dumped and name != 'other' \
+                        and not name.startswith(('hz', 'params', 'churn', 'echo')):
+                    dumped.add(pid)
+                    dump = subprocess.run(['eu-stack', '-p', str(pid)], capture_output=True,
+                                          text=True, check=False)
+                    path = folder / f'udp_stacks_{len(dumped)}_{name}.txt'
+                    path.write_text(f'{time.time()} {local} {queued} bytes queued\n'
+                                    f'{dump.stdout}{dump.stderr}', encoding='utf-8')
+                    log.write(f'{time.strftime("%H:%M:%S")} {name} {pid} {local} not read '
+                              f'({queued} bytes queued): {path.name}\n')
+            time.sleep(0.2)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one of the diagnostics."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -92,9 +165,14 @@ def main(argv: list[str] | None = None) -> int:
     sub = commands.add_parser('stacks')
     sub.add_argument('folder', type=Path)
     sub.add_argument('seconds', type=float)
+    sub = commands.add_parser('udp')
+    sub.add_argument('folder', type=Path)
+    sub.add_argument('seconds', type=float)
     args = parser.parse_args(argv)
     if args.command == 'holes':
         return holes(args.seconds)
+    if args.command == 'udp':
+        return udp(args.folder, args.seconds)
     return stacks(args.folder, args.seconds)
 
 

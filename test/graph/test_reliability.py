@@ -820,7 +820,6 @@ def test_lockstep_simulator_names_the_missing_topic_when_the_controller_dies():
         kill_all(*processes.values())
 
 
-
 def test_realtime_simulator_gives_up_when_the_loop_never_closes(tmp_path):
     # No controller: the simulator samples (no subscriber awaited) and no command ever comes.
     # The run must end, naming what is missing, not wait for ever (a DDS match that never
@@ -838,6 +837,7 @@ def test_realtime_simulator_gives_up_when_the_loop_never_closes(tmp_path):
         assert 'the loop never closed' in output
     finally:
         kill_all(simulator)
+
 
 # -- case 2: run-time parameter changes ---------------------------------------------------------
 
