@@ -10,7 +10,9 @@ Helpers of the tests, importable from every tier (``test/conftest.py`` puts ``te
 ``bags``
     real CDR bytes from rclpy and a synthetic but physical tracking run written as a bag.
 ``loops``
-    the closed loop of a controller bank with the paper's drives (no ROS).
+    the closed loop of a controller bank with the paper's drives (no ROS);
+``clock``
+    a clock the test moves by hand, for the loop cores.
 """
 
 from pathlib import Path

@@ -10,18 +10,9 @@ from resonant_ctrl.config import bank_settings, default_config, load_run_config
 from resonant_ctrl.controller.bank import ControllerBank
 from resonant_ctrl.loop.control import ControlCore, ERROR, OK, WARN
 from resonant_ctrl.loop.inputs import JOINT_STATES, SETPOINTS
+from support.clock import FakeClock
 
 MS = 1_000_000
-
-
-class FakeClock:
-    """A monotonic clock [s] the test moves by hand."""
-
-    def __init__(self, now=100.0):
-        self.now = now
-
-    def __call__(self):
-        return self.now
 
 
 @pytest.fixture(scope='module')

@@ -5,22 +5,10 @@ import itertools
 import pytest
 from resonant_ctrl.loop.inputs import (
     CONTROL, Cycle, InputWatch, JOINT_STATES, LockstepPairing, NOTHING, SETPOINTS, ZERO_VOLTS)
+from support.clock import FakeClock
 
 MS = 1_000_000
 TIMEOUT = 0.2
-
-
-class FakeClock:
-    """A monotonic clock [s] the test moves by hand."""
-
-    def __init__(self, now=100.0):
-        self.now = now
-
-    def __call__(self):
-        return self.now
-
-    def advance(self, seconds):
-        self.now += seconds
 
 
 def point(k):
