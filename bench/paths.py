@@ -5,7 +5,7 @@ Time one tip state of each path kind: what the trajectory node pays per referenc
 
 For each ``path.kind`` under each ``speed.law`` (the defaults of ``config/tracking.yaml`` with
 ``-p path.kind:=KIND speed.law:=LAW``), the trajectory of the run
-(``resonant_ctrl.params.trajectory_from``) is stepped as the node steps it: ``state(t,
+(``resonant_ctrl.config.factories.trajectory_from``) is stepped as the node steps it: ``state(t,
 previous)`` at 1 ms steps, the previous state passed on; best of ``--repeat`` ``timeit``
 repeats of ``--number`` states, in µs per state. Floor: the paper's ``Ellipse`` (the default
 run, warm-started Newton on the incomplete elliptic integral). For scale: the vectorised exact

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Mapping, Sequence, TYPE_CHECKING
+from typing import Any, Sequence
 
 from resonant_ctrl.bag.qos import INPUT_QOS
 from resonant_ctrl.controller.design import MAX_HARMONICS
@@ -20,11 +20,6 @@ from resonant_ctrl.controller.discretize import METHODS
 from resonant_ctrl.controller.friction import DEFAULT_FRICTION_VELOCITY, FRICTION_SHAPES
 from resonant_ctrl.controller.plant import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.omega0 import OMEGA0_MAX
-
-if TYPE_CHECKING:  # the trajectory and the arm are imported where they are built
-    from resonant_ctrl.kinematics.arm import ArmGeometry
-    from resonant_ctrl.trajectory.ellipse import Ellipse
-    from resonant_ctrl.trajectory.path_trajectory import RunTrajectory
 
 JOINTS = ('joint1', 'joint2', 'joint3')
 MODES = ('lockstep', 'realtime')
@@ -709,109 +704,3 @@ def parameters_markdown() -> str:
                          f'{spec.description}{flag} |')
         lines.append('')
     return '\n'.join(lines)
-
-
-def ellipse_from(values: Mapping[str, Any]) -> Ellipse:
-    """Return the :class:`~resonant_ctrl.trajectory.Ellipse` the ``ellipse.*`` values describe."""
-    from resonant_ctrl.trajectory.ellipse import Ellipse
-    return Ellipse(a=values['ellipse.semi_major'], b=values['ellipse.semi_minor'],
-                   center=tuple(values['ellipse.center']), yaw=values['ellipse.yaw'],
-                   speed=values['ellipse.speed'], start_phase=values['ellipse.start_phase'])
-
-
-_FIELD_PARAMETERS = {
-    'a': 'ellipse.semi_major', 'b': 'ellipse.semi_minor', 'center': 'ellipse.center',
-    'yaw': 'ellipse.yaw', 'rotation': 'ellipse.yaw', 'speed': 'ellipse.speed',
-    'v0': 'ellipse.speed', 'start_phase': 'ellipse.start_phase', 'normal': 'path.normal',
-    'amplitude': 'speed.amplitude', 'cycles': 'speed.harmonic'}
-_KIND_FIELDS = {
-    'circle': {'radius': 'path.circle.radius'},
-    'lemniscate': {'a': 'path.lemniscate.half_length'},
-    'rounded_rectangle': {'length': 'path.rounded_rectangle.length',
-                          'width': 'path.rounded_rectangle.width',
-                          'corner_radius': 'path.rounded_rectangle.corner_radius'},
-    'lissajous': {'a': 'path.lissajous.a', 'b': 'path.lissajous.b',
-                  'phase': 'path.lissajous.phase'},
-}
-
-
-def trajectory_from(values: Mapping[str, Any]) -> RunTrajectory:
-    """
-    Return the tip trajectory the ``ellipse.*``, ``path.*`` and ``speed.*`` values describe.
-
-    ``path.kind`` ellipse with ``speed.law`` constant is the
-    :class:`~resonant_ctrl.trajectory.Ellipse` of :func:`ellipse_from` (the paper's run, bit
-    for bit); every other choice a
-    :class:`~resonant_ctrl.trajectory.path_trajectory.PathTrajectory` of the path (centred at
-    ``ellipse.center``, turned by ``ellipse.yaw`` about ``path.normal``; ellipse: about +z)
-    and the speed law (``ellipse.speed`` its speed or mean level), started at
-    ``ellipse.start_phase``.
-
-    Raises
-    ------
-    ValueError
-        If the values do not describe a valid path (a field out of its range, a corner
-        radius above half the width, ...): the message names ``path.kind`` and the parameter.
-
-    """
-    from resonant_ctrl.trajectory import (
-        Circle, ConstantSpeed, CosineSpeed, Lemniscate, Lissajous12, PathTrajectory,
-        PlaneEllipse, RoundedRectangle)
-    kind = values.get('path.kind', 'ellipse')
-    law = values.get('speed.law', 'constant')
-    try:
-        if kind not in PATH_KINDS:
-            raise ValueError(f'path.kind must be one of {", ".join(PATH_KINDS)}, got {kind!r}')
-        if law not in SPEED_LAWS:
-            raise ValueError(f'speed.law must be one of {", ".join(SPEED_LAWS)}, got {law!r}')
-        if kind == 'ellipse' and law == 'constant':
-            return ellipse_from(values)
-        place: dict[str, Any] = {
-            'center': tuple(values['ellipse.center']), 'rotation': values['ellipse.yaw'],
-            'normal': (0.0, 0.0, 1.0) if kind == 'ellipse' else tuple(values['path.normal'])}
-        path: Any
-        if kind in ('ellipse', 'plane_ellipse'):
-            path = PlaneEllipse(a=values['ellipse.semi_major'], b=values['ellipse.semi_minor'],
-                                **place)
-        elif kind == 'circle':
-            path = Circle(radius=values['path.circle.radius'], **place)
-        elif kind == 'lemniscate':
-            path = Lemniscate(a=values['path.lemniscate.half_length'], **place)
-        elif kind == 'rounded_rectangle':
-            path = RoundedRectangle(length=values['path.rounded_rectangle.length'],
-                                    width=values['path.rounded_rectangle.width'],
-                                    corner_radius=values['path.rounded_rectangle.corner_radius'],
-                                    **place)
-        else:
-            path = Lissajous12(a=values['path.lissajous.a'], b=values['path.lissajous.b'],
-                               phase=values['path.lissajous.phase'], **place)
-        speed = values['ellipse.speed']
-        speed_law: Any = (ConstantSpeed(v0=speed) if law == 'constant' else CosineSpeed(
-            v0=speed, amplitude=values['speed.amplitude'], cycles=values['speed.harmonic']))
-        phase = values['ellipse.start_phase']
-        if isinstance(path, PlaneEllipse):
-            start = float(getattr(path, '_ellipse').arc_length(phase % (2 * math.pi)))
-        else:
-            start = phase / (2 * math.pi) * path.perimeter
-        return PathTrajectory(path, speed_law, start)
-    except ValueError as error:
-        raise ValueError(_name_parameter(str(error), kind)) from None
-
-
-def _name_parameter(message: str, kind: str) -> str:
-    """Return a path library message with its field named as the parameter it comes from."""
-    field, _, rest = message.partition(' ')
-    base = field.split('[')[0]
-    name = _KIND_FIELDS.get(kind, {}).get(base) or _FIELD_PARAMETERS.get(base)
-    if name is not None:
-        message = name + field[len(base):] + ' ' + rest
-    return f'path.kind {kind}: {message}'
-
-
-def arm_from(values: Mapping[str, Any]) -> ArmGeometry:
-    """Return the :class:`~resonant_ctrl.kinematics.ArmGeometry` of the ``arm.*`` values."""
-    from resonant_ctrl.kinematics.arm import ArmGeometry
-    return ArmGeometry(base_height=values['arm.base_height'], upper_arm=values['arm.upper_arm'],
-                       forearm=values['arm.forearm'],
-                       lower_limits=tuple(values['arm.lower_limits']),
-                       upper_limits=tuple(values['arm.upper_limits']))

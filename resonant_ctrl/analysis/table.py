@@ -400,7 +400,8 @@ def actual_tip(run: RunData) -> tuple[Series, str]:
         except ValueError as error:
             run.warnings.append(f'the recorded run configuration gives no arm ({error})')
         if arm is None and tips is None:
-            from resonant_ctrl.params import arm_from, IK
+            from resonant_ctrl.config.factories import arm_from
+            from resonant_ctrl.params import IK
             arm = arm_from({spec.name: spec.default for spec in IK})
             run.warnings.append(f'bag {run.path} has no run configuration: the actual tip is '
                                 f'the forward kinematics of {names.states} with the default arm')

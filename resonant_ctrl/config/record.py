@@ -14,12 +14,13 @@ import os
 from pathlib import Path
 from typing import Any, Mapping
 
+from resonant_ctrl.config.factories import arm_from
 from resonant_ctrl.config.files import ConfigError, effective_values, parse_params
 from resonant_ctrl.config.run import run_config_from_text, RunConfig
 from resonant_ctrl.controller.design import design_resonant
 from resonant_ctrl.controller.robustness import design_robustness
 from resonant_ctrl.kinematics.arm import ArmGeometry
-from resonant_ctrl.params import arm_from, JOINTS
+from resonant_ctrl.params import JOINTS
 
 #: Name of the MCAP metadata record the recorder writes.
 RUN_CONFIG_RECORD = 'run_config'

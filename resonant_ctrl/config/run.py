@@ -11,9 +11,10 @@ tip path (``ellipse.*``, ``path.*``, ``speed.*``), the arm, the motor models) ar
 once, under ``/**``: a configuration that would give two nodes different values is refused
 with a message naming both places.
 
-The mapping from parameter values to the library's objects is here too, once, for the run and
-for the nodes, which read the same values from ROS parameters: :func:`bank_settings`,
-:func:`motor_bank`, :func:`start_joint_positions`. No rclpy here.
+The controller's and the simulator's settings are built here from parameter values, once, for
+the run and for the nodes, which read the same values from ROS parameters:
+:func:`bank_settings`, :func:`motor_bank`, :func:`start_joint_positions` (the path, the arm
+and the motor models: :mod:`resonant_ctrl.config.factories`). No rclpy here.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import os
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
+from resonant_ctrl.config.factories import arm_from, plants_from, trajectory_from
 from resonant_ctrl.config.files import (
     BUILTIN_PARAMETERS, check_sections, check_value, ConfigError, flatten, load_params_file,
     node_sections, overrides_document, parse_params, set_parameter)
@@ -33,8 +35,8 @@ from resonant_ctrl.controller.plant import MotorPlant
 from resonant_ctrl.kinematics.arm import ArmGeometry, Elbow, JointLimitError, UnreachableError
 from resonant_ctrl.omega0 import resolve_omega0
 from resonant_ctrl.params import (
-    arm_from, command_indices, defaults, GRAPH_NODES, JOINTS, NODE_PARAMETERS,
-    PATH_KIND_PARAMETERS, SHARED_PARAMETERS, spec_table, trajectory_from)
+    command_indices, defaults, GRAPH_NODES, JOINTS, NODE_PARAMETERS, PATH_KIND_PARAMETERS,
+    SHARED_PARAMETERS, spec_table)
 from resonant_ctrl.sim.motor import JointDrives, MotorBank, MotorModel
 from resonant_ctrl.sim.rigid_body import RigidArmParameters
 from resonant_ctrl.trajectory.ellipse import Ellipse
@@ -45,12 +47,6 @@ __all__ = ['bank_settings', 'check_run', 'ControllerConfig', 'Layer', 'load_run_
 
 
 # -- parameter values -> the library's objects (the run and the nodes) -----------------------
-
-
-def plants_from(values: Mapping[str, Any]) -> tuple[MotorPlant, ...]:
-    """Return the motor models ``jointN.K``, ``.T``, ``.gear_ratio`` of parameter values."""
-    return tuple(MotorPlant(K=values[f'{j}.K'], T=values[f'{j}.T'],
-                            gear_ratio=values[f'{j}.gear_ratio']) for j in JOINTS)
 
 
 @dataclass(frozen=True)

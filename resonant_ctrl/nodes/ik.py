@@ -40,6 +40,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
 from rclpy.node import Node
+from resonant_ctrl.config.factories import arm_from, trajectory_from
 from resonant_ctrl.kinematics.arm import UnreachableError
 from resonant_ctrl.kinematics.urdf import robot_description
 from resonant_ctrl.loop.ik import IkCore, TipErrors
@@ -49,7 +50,7 @@ from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
     enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, release,
     run_node, SAMPLED_QOS, stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
-from resonant_ctrl.params import arm_from, IK, trajectory_from
+from resonant_ctrl.params import IK
 from resonant_ctrl.scheduling import RealtimeStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String

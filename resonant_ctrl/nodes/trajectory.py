@@ -3,7 +3,7 @@ The trajectory node: the tip path of the run (``path.kind``, ``speed.law``) as t
 
 Publishes ``/tip/reference`` (geometry_msgs/PointStamped, base frame) and the trajectory's
 fundamental ω0 = 2π/period on the latched ``/trajectory/omega0`` (std_msgs/Float64). The path
-is :func:`~resonant_ctrl.params.trajectory_from` of the ``ellipse.*``, ``path.*`` and
+is :func:`~resonant_ctrl.config.factories.trajectory_from` of the ``ellipse.*``, ``path.*`` and
 ``speed.*`` parameters (the paper's ellipse by default).
 
 A run-time change of any of them (``ros2 param set /trajectory path.kind lemniscate``) is
@@ -45,13 +45,14 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
+from resonant_ctrl.config.factories import arm_from, trajectory_from
 from resonant_ctrl.config.run import check_path, describe_path
 from resonant_ctrl.loop.reference import CLOCK_BACK, CLOCK_JUMP, ReferenceScheduler, Release
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
     enter_realtime_scheduling, LATCHED_QOS, ParameterGuard, run_node, SAMPLED_QOS, set_stamp,
     stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
-from resonant_ctrl.params import arm_from, TRAJECTORY, trajectory_from
+from resonant_ctrl.params import TRAJECTORY
 from resonant_ctrl.trajectory.path_trajectory import RunTrajectory
 from resonant_ctrl.trajectory.switch import SwitchedTrajectory, Trajectory
 from rosgraph_msgs.msg import Clock

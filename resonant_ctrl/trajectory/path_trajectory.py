@@ -163,7 +163,7 @@ class PathTrajectory:
             (v * tx, v * ty, v * tz), (dv * tx + v2 * kx, dv * ty + v2 * ky, dv * tz + v2 * kz))
 
 
-#: What a run configuration builds (:func:`resonant_ctrl.params.trajectory_from`): both give
-#: ``period``, ``omega0``, ``state(t, previous)`` (float math, the 1 kHz path) and
+#: What a run configuration builds (:func:`resonant_ctrl.config.factories.trajectory_from`):
+#: both give ``period``, ``omega0``, ``state(t, previous)`` (float math, the 1 kHz path) and
 #: ``sample(t)`` (vectorised; ``.position``, ``.velocity``, ``.acceleration``).
 RunTrajectory = Union[Ellipse, PathTrajectory]

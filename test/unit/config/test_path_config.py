@@ -10,10 +10,10 @@ import math
 
 import pytest
 from resonant_ctrl.config import ConfigError, load_run_config, run_config_from_text
+from resonant_ctrl.config.factories import trajectory_from
 from resonant_ctrl.config.record import design_figures, read_run_record, recorded_run_config
 from resonant_ctrl.config.run import check_run, start_joint_positions
-from resonant_ctrl.params import (
-    PATH_KIND_PARAMETERS, PATH_KINDS, SHARED_PARAMETERS, trajectory_from)
+from resonant_ctrl.params import PATH_KIND_PARAMETERS, PATH_KINDS, SHARED_PARAMETERS
 from resonant_ctrl.study import simulate_run
 from resonant_ctrl.trajectory import (
     Circle, CosineSpeed, Ellipse, Lemniscate, Lissajous12, PathTrajectory, PlaneEllipse,

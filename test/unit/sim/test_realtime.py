@@ -233,7 +233,7 @@ def test_the_wall_clock_plant_answered_late_is_the_closed_loop_with_that_delay()
     from resonant_ctrl.config import bank_settings, effective_values, load_params_file
     from resonant_ctrl.config import motor_bank, start_joint_positions
     from resonant_ctrl.controller.bank import ControllerBank
-    from resonant_ctrl.params import arm_from, ellipse_from
+    from resonant_ctrl.config.factories import arm_from, ellipse_from
     from resonant_ctrl.study import simulate_config
     delay_ns, steps = 300_000, 600
     oracle, _ = simulate_config(ROOT / 'config' / 'tracking.yaml', 600 * 1e-3 / 4.844224,
