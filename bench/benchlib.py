@@ -207,22 +207,6 @@ def write_results(name: str, figures: Sequence[dict[str, Any]],
     return path
 
 
-def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
-    """
-    Write the rows of a printed table as JSON ``{"rows": [...]}`` to ``path`` (``--out``).
-
-    For the benchmarks that only print a table (``discretisation.py``, ``antiwindup.py``,
-    ``realism.py``, ``baselines.py``): one object per printed line, keyed as listed in
-    ``bench/schema.py``. Written to a ``.tmp`` file first and renamed.
-    """
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + '.tmp')
-    tmp.write_text(json.dumps({'rows': _clean(list(rows))}, indent=1, ensure_ascii=False) + '\n')
-    tmp.replace(target)
-    return target
-
-
 def print_figures(title: str, figures: Iterable[dict[str, Any]]) -> None:
     """Print figures as a small table on stdout."""
     print(f'== {title}')

@@ -16,9 +16,6 @@ writes its results as (``executor`` for ``executor_idle.py``, ``realtime`` and `
     ``/`` between the levels (:func:`missing_paths`): a level ``*`` stands for every element of
     a list or every value of an object, a level such as ``lockstep_*`` for every key that fits
     it, and there must be at least one;
-``tables/<name>.json``
-    for the benchmarks that only print a table, given ``--out`` (``benchlib.write_rows``):
-    ``{"rows": [...]}``; :attr:`Output.rows` lists the keys of every row;
 other files
     :attr:`Output.files`, glob patterns under the results folder that must each match a
     non-empty file.
@@ -40,11 +37,10 @@ from benchlib import CONTEXT_KEYS, FIGURE_FIELDS
 
 @dataclasses.dataclass(frozen=True)
 class Output:
-    """The figures, detail keys, table keys and files one benchmark writes."""
+    """The figures, detail keys and files one benchmark writes."""
 
     figures: tuple[str, ...] = ()
     details: tuple[str, ...] = ()
-    rows: tuple[str, ...] = ()
     files: tuple[str, ...] = ()
 
 
@@ -62,19 +58,6 @@ _FLOOR_VARIANTS = ('timer-thread', 'best-effort', 'single-threaded')
 _PERCENTILES = ('p50', 'p99', 'p99.9', 'max', 'mean', 'count')
 
 OUTPUTS: dict[str, Output] = {
-    # -- the tables only printed (make bench), --out FILE -------------------------------
-    'discretisation': Output(rows=(
-        'method', 'error_near_w0', 'error_to_50hz', 'resonant_angle_per_ts', 'loop_radius',
-        'max_stable_ts_ms')),
-    'antiwindup': Output(rows=(
-        'scheme', 'limit_v', 'step_rad', 'overshoot_pct', 'final_error_rad',
-        'saturated_share')),
-    'realism': Output(rows=(
-        'harmonics', 'lambda_factor', 'encoder_counts_per_rev', 'noise_std_rad',
-        'error_loops2_mm', 'chatter_rms_v')),
-    'baselines': Output(rows=(
-        'controller', 'lambda_factor', 'Ms', 'Mp', 'Mn', 'error_loop1_mm', 'error_loops2_mm',
-        'peak_voltage_v')),
     # -- the figures of make bench --------------------------------------------------------
     'controller_step': Output(
         figures=('ControllerBank.update, three joints', 'DiscreteController.step, one joint',
@@ -321,17 +304,6 @@ def check(name: str, results: Path, output: Output | None = None) -> list[str]:
             for path in CONTEXT_KEYS + output.details:
                 problems += [f'details/{name}.json: no key {p}'
                              for p in missing_paths(details, path)]
-    if output.rows:
-        table, error = _read(results / 'tables' / f'{name}.json')
-        if error:
-            problems.append(f'tables/{error}')
-        elif not isinstance(table, dict) or not table.get('rows'):
-            problems.append(f'tables/{name}.json: no rows')
-        else:
-            for i, row in enumerate(table['rows']):
-                absent = [k for k in output.rows if not isinstance(row, dict) or k not in row]
-                if absent:
-                    problems.append(f'tables/{name}.json: row {i} lacks {", ".join(absent)}')
     for pattern in output.files:
         if not any(p.is_file() and p.stat().st_size > 0 for p in results.glob(pattern)):
             problems.append(f'no (non-empty) file {pattern}')

@@ -58,16 +58,8 @@ class Step:
             a.format(work=work, results=results) for a in self.args]
 
 
-def _table(name: str, *args: str) -> Step:
-    return Step(name, f'{name}.py', (*args, '--out', f'{{results}}/tables/{name}.json'))
-
-
 #: In the order of ``run_all.py``, then the soak and the benchmarks run by hand.
 STEPS = (
-    _table('discretisation'),
-    _table('antiwindup'),
-    _table('realism', '--smoke'),
-    _table('baselines', '--smoke'),
     Step('controller_step', 'controller_step.py', ('--cycles', '200', '--paced', '100')),
     Step('mujoco_step', 'mujoco_step.py', ('--steps', '50', '--repeat', '1')),
     Step('paths', 'paths.py', ('--number', '200', '--repeat', '1', '--accuracy', '50')),

@@ -2,8 +2,9 @@
 The ``resonant-ctrl`` umbrella command.
 
 Subcommands: ``design`` (controller design and robustness), ``simulate`` (the closed loop
-without ROS), ``tune`` (λ and harmonics by simulation), ``params``, and, where installed,
-``run`` (the node graph), ``analyze`` (bag analysis) and ``replay`` (bag replay).
+without ROS), ``tune`` (λ and harmonics by simulation), ``study`` (the design study tables),
+``params``, and, where installed, ``run`` (the node graph), ``analyze`` (bag analysis) and
+``replay`` (bag replay).
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import sys
 from resonant_ctrl import __version__
 
 #: Subcommand modules; each has ``add_parser(subparsers)`` and ``run(args) -> int``.
-SUBCOMMANDS = ('design', 'simulate', 'tune', 'run', 'analyze', 'frames', 'replay', 'params')
+SUBCOMMANDS = ('design', 'simulate', 'tune', 'study', 'run', 'analyze', 'frames', 'replay',
+               'params')
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -67,11 +67,6 @@ def test_check_reports_files_not_written(tmp_path):
     problems = schema.check('lockstep', tmp_path)
     assert problems == ['lockstep.json was not written',
                         'details/lockstep.json was not written'], problems
-    (tmp_path / 'tables').mkdir()
-    (tmp_path / 'tables' / 'realism.json').write_text(json.dumps({'rows': [{'harmonics': 1}]}))
-    problems = schema.check('realism', tmp_path)
-    assert len(problems) == 1 and problems[0].startswith('tables/realism.json: row 0 lacks '
-                                                         'lambda_factor'), problems
 
 
 def test_every_benchmark_has_a_step_and_keys():
