@@ -22,7 +22,7 @@ from resonant_ctrl.trajectory import (
 from resonant_ctrl.trajectory.ellipse import Ellipse
 from resonant_ctrl.trajectory.path_trajectory import RunTrajectory
 
-__all__ = ['arm_from', 'ellipse_from', 'plants_from', 'trajectory_from']
+__all__ = ['arm_from', 'ellipse_from', 'PATH_BUILDERS', 'plants_from', 'trajectory_from']
 
 
 def plants_from(values: Mapping[str, Any]) -> tuple[MotorPlant, ...]:
@@ -38,19 +38,23 @@ def ellipse_from(values: Mapping[str, Any]) -> Ellipse:
                    speed=values['ellipse.speed'], start_phase=values['ellipse.start_phase'])
 
 
+#: The fields every path and speed law takes from the shared placement and speed parameters.
 _FIELD_PARAMETERS = {
-    'a': 'ellipse.semi_major', 'b': 'ellipse.semi_minor', 'center': 'ellipse.center',
-    'yaw': 'ellipse.yaw', 'rotation': 'ellipse.yaw', 'speed': 'ellipse.speed',
-    'v0': 'ellipse.speed', 'start_phase': 'ellipse.start_phase', 'normal': 'path.normal',
-    'amplitude': 'speed.amplitude', 'cycles': 'speed.harmonic'}
-_KIND_FIELDS = {
-    'circle': {'radius': 'path.circle.radius'},
-    'lemniscate': {'a': 'path.lemniscate.half_length'},
-    'rounded_rectangle': {'length': 'path.rounded_rectangle.length',
-                          'width': 'path.rounded_rectangle.width',
-                          'corner_radius': 'path.rounded_rectangle.corner_radius'},
-    'lissajous': {'a': 'path.lissajous.a', 'b': 'path.lissajous.b',
-                  'phase': 'path.lissajous.phase'},
+    'center': 'ellipse.center', 'yaw': 'ellipse.yaw', 'rotation': 'ellipse.yaw',
+    'speed': 'ellipse.speed', 'v0': 'ellipse.speed', 'start_phase': 'ellipse.start_phase',
+    'normal': 'path.normal', 'amplitude': 'speed.amplitude', 'cycles': 'speed.harmonic'}
+#: Each ``path.kind``: the path class and its own fields, each from its parameter. A new kind is
+#: an entry here and its parameters in :data:`resonant_ctrl.params.PATH_KIND_PARAMETERS`.
+PATH_BUILDERS: dict[str, tuple[type, dict[str, str]]] = {
+    'ellipse': (PlaneEllipse, {'a': 'ellipse.semi_major', 'b': 'ellipse.semi_minor'}),
+    'plane_ellipse': (PlaneEllipse, {'a': 'ellipse.semi_major', 'b': 'ellipse.semi_minor'}),
+    'circle': (Circle, {'radius': 'path.circle.radius'}),
+    'lemniscate': (Lemniscate, {'a': 'path.lemniscate.half_length'}),
+    'rounded_rectangle': (RoundedRectangle, {
+        'length': 'path.rounded_rectangle.length', 'width': 'path.rounded_rectangle.width',
+        'corner_radius': 'path.rounded_rectangle.corner_radius'}),
+    'lissajous': (Lissajous12, {'a': 'path.lissajous.a', 'b': 'path.lissajous.b',
+                                'phase': 'path.lissajous.phase'}),
 }
 
 
@@ -85,22 +89,8 @@ def trajectory_from(values: Mapping[str, Any]) -> RunTrajectory:
         place: dict[str, Any] = {
             'center': tuple(values['ellipse.center']), 'rotation': values['ellipse.yaw'],
             'normal': (0.0, 0.0, 1.0) if kind == 'ellipse' else tuple(values['path.normal'])}
-        path: Any
-        if kind in ('ellipse', 'plane_ellipse'):
-            path = PlaneEllipse(a=values['ellipse.semi_major'], b=values['ellipse.semi_minor'],
-                                **place)
-        elif kind == 'circle':
-            path = Circle(radius=values['path.circle.radius'], **place)
-        elif kind == 'lemniscate':
-            path = Lemniscate(a=values['path.lemniscate.half_length'], **place)
-        elif kind == 'rounded_rectangle':
-            path = RoundedRectangle(length=values['path.rounded_rectangle.length'],
-                                    width=values['path.rounded_rectangle.width'],
-                                    corner_radius=values['path.rounded_rectangle.corner_radius'],
-                                    **place)
-        else:
-            path = Lissajous12(a=values['path.lissajous.a'], b=values['path.lissajous.b'],
-                               phase=values['path.lissajous.phase'], **place)
+        cls, fields = PATH_BUILDERS[kind]
+        path: Any = cls(**{field: values[name] for field, name in fields.items()}, **place)
         speed = values['ellipse.speed']
         speed_law: Any = (ConstantSpeed(v0=speed) if law == 'constant' else CosineSpeed(
             v0=speed, amplitude=values['speed.amplitude'], cycles=values['speed.harmonic']))
@@ -118,7 +108,8 @@ def _name_parameter(message: str, kind: str) -> str:
     """Return a path library message with its field named as the parameter it comes from."""
     field, _, rest = message.partition(' ')
     base = field.split('[')[0]
-    name = _KIND_FIELDS.get(kind, {}).get(base) or _FIELD_PARAMETERS.get(base)
+    own = PATH_BUILDERS[kind][1] if kind in PATH_BUILDERS else {}
+    name = own.get(base) or _FIELD_PARAMETERS.get(base)
     if name is not None:
         message = name + field[len(base):] + ' ' + rest
     return f'path.kind {kind}: {message}'
