@@ -131,6 +131,9 @@ def node_path(cycles: int, paced: int, mode: str) -> dict[str, Any]:
                      '-p', f'controller:mode:={mode}', '-r', 'pong:=motor_commands'])
     try:
         node = ControllerNode()
+        # Configured, and driven by hand: its callbacks are called here, no loop thread runs.
+        node.trigger_configure()
+        node.active = True
         node._on_omega0(Float64(data=OMEGA0))
         if node.core.bank is None:
             raise RuntimeError('the controller did not design for omega0')

@@ -38,9 +38,13 @@ class ProbedMotorSim(MotorSimNode):
     """``MotorSimNode`` that timestamps its ticks, published states and received commands."""
 
     def __init__(self, out: str | None = None) -> None:
-        """Build the node, then allocate (and touch) the probe arrays; save them to ``out``."""
+        """Declare the node; configure allocates the probe arrays; save them to ``out``."""
         super().__init__()
         self.probe_out = out
+
+    def configure(self) -> None:
+        """Build the node, then allocate (and touch) the probe arrays."""
+        super().configure()
         # Sample k of the wall-clock grid from the simulator's first one: the states before
         # the path starts (the graph's start-up) come first.
         n = (self.total_steps + _START_UP if self.total_steps else _UNLIMITED) + 2

@@ -299,6 +299,13 @@ ARM = [
 ]
 
 
+#: The graph's loop nodes are managed (lifecycle) nodes: :mod:`resonant_ctrl.nodes.managed`.
+AUTOSTART = ParamSpec(
+    'autostart', True, 'configure and activate the node at start-up, as a standalone ros2 run '
+    'expects; false: the node waits unconfigured for a lifecycle manager (resonant-ctrl run '
+    'drives the transitions; ros2 lifecycle set NODE configure / activate)', read_only=True)
+
+
 #: SCHED_FIFO priorities: the critical pair (controller, motor_sim) as ros2_control's
 #: controller_manager; the reference chain (trajectory, ik) below it, above normal load.
 CRITICAL_PRIORITY = 50
@@ -363,7 +370,7 @@ TRAJECTORY = [MODE, FRAME] + TIP_PATH + ARM + [
               'the path starts (the controller designs meanwhile)', 's', low=0.0, high=60.0,
               read_only=True),
     _diagnostics_period('counts (references published, /clock restarts and jumps)'),
-] + _realtime_scheduling('trajectory', REFERENCE_PRIORITY)
+] + _realtime_scheduling('trajectory', REFERENCE_PRIORITY) + [AUTOSTART]
 
 #: The controller's ``command_output`` values.
 COMMAND_OUTPUTS = ('joint_state', 'float64_multi_array', 'both')
@@ -388,7 +395,7 @@ IK = [MODE, FRAME] + ARM + TIP_PATH + [JOINT_NAMES_PARAM] + [
               '0 = none', 's', low=0.0, high=60.0, read_only=True),
     _future_tolerance('reference or joint state'),
     _diagnostics_period('counts (messages in and out, dropped by reason)'),
-] + _realtime_scheduling('ik', REFERENCE_PRIORITY)
+] + _realtime_scheduling('ik', REFERENCE_PRIORITY) + [AUTOSTART]
 
 CONTROLLER = [MODE] + _joint_plant_specs() + [
     ParamSpec(f'{joint}.lambda', 10.0 * PAPER_T, f'{joint} tuning time constant λ '
@@ -461,7 +468,7 @@ CONTROLLER = [MODE] + _joint_plant_specs() + [
                    "commands (the forward_command_controller's joints parameter): each one "
                    "of joint_names, or joint1..joint3 for the arm's joints 1..3",
                    read_only=True),
-] + _realtime_scheduling('controller', CRITICAL_PRIORITY)
+] + _realtime_scheduling('controller', CRITICAL_PRIORITY) + [AUTOSTART]
 
 
 def command_indices(joint_names: Sequence[str], command_joints: Sequence[str]) -> list[int]:
@@ -578,7 +585,7 @@ MOTOR_SIM = [MODE] + _joint_plant_specs() + TIP_PATH + ARM + [
               high=3600.0, read_only=True),
     _future_tolerance('command'),
     _diagnostics_period('counts (steps, late, stale and dropped commands)'),
-] + _realtime_scheduling('motor_sim', CRITICAL_PRIORITY)
+] + _realtime_scheduling('motor_sim', CRITICAL_PRIORITY) + [AUTOSTART]
 
 
 #: The topics of the tracking graph, what ``mcap_logger`` records by default: relative names

@@ -18,6 +18,7 @@ and the run exits non-zero, naming the node.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 import queue
 import shutil
 import signal
@@ -27,8 +28,10 @@ import threading
 import time
 from typing import Any, IO
 
+from resonant_ctrl.graph.lifecycle import ACTIVATION_ORDER, LifecycleManager, SERVICE_TIMEOUT
 from resonant_ctrl.graph.plan import GraphPlan, LOGGER
 from resonant_ctrl.status import parse_status
+import yaml
 
 STOP_TIMEOUT = 10.0
 #: The recorder writes what is still queued before it exits (``DRAIN_TIMEOUT`` of
@@ -115,13 +118,18 @@ class Supervisor:
         self._readers: list[threading.Thread] = []
         #: What each graph node said of its scheduling.
         self.scheduling: dict[str, str] = {}
+        #: The lifecycle manager of the loop nodes this run starts.
+        self.lifecycle: LifecycleManager | None = None
 
     # -- processes ------------------------------------------------------------------------
 
     def _start(self) -> None:
         width = max(len(n.name) for n in self.plan.nodes)
+        managed = self._unmanaged_start()
         for launch in self.plan.nodes:
             command = list(launch.command)
+            if launch.name in ACTIVATION_ORDER:  # brought up by _bring_up
+                command += ['--params-file', str(managed)]
             if _SETPRIV:
                 command = [_SETPRIV, '--pdeathsig', 'SIGTERM', '--'] + command
             process = subprocess.Popen(
@@ -133,6 +141,18 @@ class Supervisor:
                                       args=(launch.name.ljust(width), process.stdout))
             reader.start()
             self._readers.append(reader)
+
+    def _unmanaged_start(self) -> Path:
+        """
+        Write the params file that starts the managed nodes unconfigured (``autostart: false``).
+
+        Keyed by node, as the plan's file is, so that it overrides it; the plan's own file
+        stays what a node started by hand (``--skip``) or by the launch file reads.
+        """
+        path = self.plan.params_file.with_name('lifecycle.yaml')
+        path.write_text(yaml.safe_dump({f'/**/{name}': {'ros__parameters': {'autostart': False}}
+                                        for name in ACTIVATION_ORDER}))
+        return path
 
     def _read(self, name: str, stream: IO[str]) -> None:
         for line in stream:
@@ -286,6 +306,54 @@ class Supervisor:
         while not self.lines.empty():
             self._drain(0.0)
 
+    # -- the lifecycle --------------------------------------------------------------------
+
+    def _bring_up(self) -> bool:
+        """
+        Configure, then activate, the managed nodes this run started; False if one failed.
+
+        Through their lifecycle services (:class:`~resonant_ctrl.graph.lifecycle.
+        LifecycleManager`), the simulator last. A node that exits meanwhile is left to the
+        run's loop, which reports it.
+        """
+        managed = [n for n in ACTIVATION_ORDER if n in self.processes]
+        if not managed:
+            return True
+        started = time.monotonic()
+        env = next(launch.env for launch in self.plan.nodes if launch.name in managed)
+        self.lifecycle = lifecycle = LifecycleManager(managed, self.plan.namespace, env)
+
+        def alive() -> bool:
+            return all(self.processes[n].poll() is None for n in managed)
+
+        missing = lifecycle.wait_for_services(alive, pause=lambda: self._drain(0.05))
+        if not alive():
+            return True
+        if missing:
+            self.failures += [f'{n}: no lifecycle services (~/change_state) after '
+                              f'{SERVICE_TIMEOUT:g} s' for n in missing]
+            return False
+        for transition in ('configure', 'activate'):
+            for name in managed:
+                ok = lifecycle.change_state(name, transition)
+                self._drain(0.0)
+                if not ok:
+                    if alive():
+                        self.failures.append(f'{name}: {transition} failed (see its ERROR '
+                                             'line)')
+                    return not alive()
+        self._print(f'[run] lifecycle: {", ".join(managed)} active '
+                    f'({time.monotonic() - started:.1f} s after the start)')
+        return True
+
+    def _report_transitions(self) -> None:
+        """Report a transition that the run did not ask for (``ros2 lifecycle set``)."""
+        lifecycle = self.lifecycle
+        while lifecycle is not None and not lifecycle.events.empty():
+            name, state = lifecycle.events.get_nowait()
+            self._print(f'[run] {name} is {state} (a lifecycle transition from outside the '
+                        'run)')
+
     # -- the run --------------------------------------------------------------------------
 
     def run(self) -> int:
@@ -307,8 +375,10 @@ class Supervisor:
         previous = None
         try:
             self._start()
-            while True:
+            up = self._bring_up()
+            while up:
                 self._drain(0.1)
+                self._report_transitions()
                 self._check_disk()
                 sim = self.processes['motor_sim'].poll()
                 if sim is None and self.sim_finished and self.plan.mode == 'realtime':
@@ -347,6 +417,8 @@ class Supervisor:
         for name, process in self.processes.items():
             if name not in reported and process.returncode not in (0, -signal.SIGINT, None):
                 self.failures.append(f'{name} {describe_exit(process.returncode)}')
+        if self.lifecycle is not None:  # once every node has stopped: no one sees it leave
+            self.lifecycle.close()
         self._finish_output()
         for failure in self.failures:
             self._print(f'[run] FAILED: {failure}')

@@ -330,6 +330,14 @@ class ControlCore:
             command = self._zero(self.last_stamp)
         return Answer(command, events)
 
+    def halt(self) -> Command | None:
+        """
+        Return the zero-volt command of a stop (the node deactivated), or None before any answer.
+
+        It is stamped as the last answer, so that it is not out of order.
+        """
+        return None if self.last_stamp is None else self._zero(self.last_stamp)
+
     def cycle(self, stamp_ns: int, setpoint: Joints, state: Joints,
               velocity: Joints = _STILL) -> list[float]:
         """

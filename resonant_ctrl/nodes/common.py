@@ -313,10 +313,10 @@ class LoopThread:
     ``rt_threads: loop`` means this thread and the middleware's receive threads of user data).
     ``cycle`` is called over and over until :meth:`stop`; it waits for its own input (a
     subscription, a deadline). An exception in it is logged and ends the process (exit 1):
-    a loop that stopped must not look like one that runs. A node builds its loop as
-    ``node.loop``; :func:`run_node` starts it once the node is complete (a subclass's
-    constructor included) and sets ``node.scheduling`` to what it got; a node built and
-    driven by hand (a benchmark calling its callbacks) has no loop running.
+    a loop that stopped must not look like one that runs. A managed node
+    (:class:`resonant_ctrl.nodes.managed.ManagedNode`) starts one at each activation and stops
+    it at deactivation; a node configured and driven by hand (a benchmark calling its
+    callbacks) has no loop running.
     """
 
     def __init__(self, node: Node, values: dict[str, Any], cycle: Callable[[], None],
@@ -397,7 +397,7 @@ def enter_realtime_scheduling(node: Node, values: dict[str, Any]) -> RealtimeSta
     """
     Apply the node's ``rt_priority``, ``lock_memory``, ``cpus`` and ``freeze_gc``; log it.
 
-    Call it at the end of the node's constructor, once every thread of the middleware exists.
+    Call it at the end of the node's configuration, once every thread of the middleware exists.
     A refusal by the OS is one warning; the node goes on with normal scheduling. In lockstep
     nothing is applied: time waits for the graph there, and a FIFO graph would only take the
     CPU from everything else on the machine.
@@ -474,9 +474,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         node = factory()
         executor = make_executor()
         executor.add_node(node)
-        loop = getattr(node, 'loop', None)
-        if isinstance(loop, LoopThread):
-            setattr(node, 'scheduling', loop.start())
+        start_up = getattr(node, 'start_up', None)
+        if start_up is not None:  # a managed node: configure and activate (autostart)
+            start_up()
         # spin_once in a loop rather than spin(): the EventsExecutor's spin() in the Kilted
         # wheels busy-waits at 100 % CPU and ignores SIGTERM (measured: see docs/performance.md).
         while rclpy.ok() and not _Stop.requested:

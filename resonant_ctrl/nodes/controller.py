@@ -46,7 +46,6 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from resonant_ctrl.bag import qos as qos_data
 from resonant_ctrl.config import bank_settings
 from resonant_ctrl.controller.bank import ControllerBank
@@ -54,12 +53,11 @@ from resonant_ctrl.loop.control import Answer, Command, ControlCore, Design
 from resonant_ctrl.loop.inputs import InputEvent, JOINT_STATES
 from resonant_ctrl.monitoring import DropCounter, joint_positions, joint_problem, StampGate
 from resonant_ctrl.nodes.common import (
-    declare_parameters, DESIGNS_QOS, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, rclpy_qos,
-    release, run_node, set_stamp, stamp_to_ns, stream_qos, TakenSubscription)
+    DESIGNS_QOS, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer, JOINT_NAMES,
+    LATCHED_QOS, rclpy_qos, run_node, set_stamp, stamp_to_ns, stream_qos, TakenSubscription)
+from resonant_ctrl.nodes.managed import ManagedNode
 from resonant_ctrl.omega0 import OMEGA0_MAX
 from resonant_ctrl.params import command_indices, CONTROLLER, JOINTS
-from resonant_ctrl.scheduling import RealtimeStatus
 from resonant_ctrl.timing import LoopStatistics
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
@@ -68,21 +66,21 @@ from std_srvs.srv import Trigger
 __all__ = ['ControllerNode', 'main']
 
 
-class ControllerNode(Node):
+class ControllerNode(ManagedNode):
     """Three resonant controllers answering each joint state with motor voltages."""
 
     def __init__(self) -> None:
-        """Declare parameters, design the controllers and wire the topics."""
-        super().__init__('controller')
-        self.values = declare_parameters(self, CONTROLLER)
-        self.lockstep = self.values['mode'] == 'lockstep'
+        """Declare the parameters; configure designs the controllers and wires the topics."""
+        super().__init__('controller', CONTROLLER)
         # The robustness figures of every design need scipy.optimize: import it now, so that
         # the first design (when omega0 arrives, maybe while the loop runs) does not pause the
         # node for the 0.4 s of the import.
         import scipy.optimize  # noqa: F401
+
+    def configure(self) -> None:
+        """Build the core, design the controllers (if ω0 is known) and wire the topics."""
         self.design_publisher = self.create_publisher(String, '~/design', DESIGNS_QOS)
         self.core = ControlCore.from_values(self.values, bank_settings)
-        self.guard = ParameterGuard(self, CONTROLLER, self.values, self._configure)
         self.stats = LoopStatistics(self.values['ts'])
         #: Held by the loop around each cycle's statistics and by the diagnostics timer.
         self.stats_lock = threading.Lock()
@@ -116,43 +114,53 @@ class ControllerNode(Node):
                 rclpy_qos(qos_data.DRIVER_OUTPUT))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
-        self._configure(self.values)  # the initial design, if ω0 is known
+        self.check_change(self.values)  # the initial design, if ω0 is known
         qos = stream_qos(self.values['mode'])
         self.setpoint_reader: TakenSubscription | None = None
         self.state_reader: TakenSubscription | None = None
         state_qos = rclpy_qos(qos_data.input_profile(mode, input_qos))
         if self.lockstep:
             self.create_subscription(JointState, 'joint_setpoints',
-                                     self._on_setpoint, qos)
-            self.create_subscription(JointState, 'joint_states', self._on_state, state_qos)
+                                     self.gated(self._on_setpoint), qos)
+            self.create_subscription(JointState, 'joint_states', self.gated(self._on_state),
+                                     state_qos)
         else:
             # The setpoints arrive ahead, in bursts: taken when a state needs them, they cost
             # the critical process no wake-up and no callback of their own. The states wake
             # the loop thread (LoopThread), which the executor never delays.
-            self.setpoint_reader = TakenSubscription(self, JointState, 'joint_setpoints', qos,
-                                                     'setpoint_reader')
-            self.state_reader = TakenSubscription(self, JointState, 'joint_states', state_qos,
-                                                  'state_reader')
+            self.setpoint_reader = self.reader(JointState, 'joint_setpoints', qos,
+                                               'setpoint_reader')
+            self.state_reader = self.reader(JointState, 'joint_states', state_qos,
+                                            'state_reader')
         self.create_subscription(Float64, 'trajectory/omega0',
                                  self._on_omega0, LATCHED_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
-        self.loop: LoopThread | None = None
-        if self.lockstep:
-            self.scheduling = enter_realtime_scheduling(self, self.values)
-        else:
-            self.watch_period = min(self.values['stale_timeout'] / 4.0, 0.05)
-            self.next_watch = time.monotonic() + self.watch_period
-            # Started by run_node once the node is built (LoopThread).
-            self.loop = LoopThread(self, self.values, self._realtime_cycle)
-            self.scheduling = RealtimeStatus()
+        self.watch_period = min(self.values['stale_timeout'] / 4.0, 0.05)
+        self.next_watch = 0.0
+        if not self.lockstep:
+            self.loop_cycle = self._realtime_cycle
+
+    def activated(self) -> None:
+        """Watch the inputs from now on."""
+        self.next_watch = time.monotonic() + self.watch_period
+
+    def deactivated(self) -> None:
+        """Publish zero volts once and reset the controllers: activation starts from rest."""
+        command = self.core.halt()
+        if command is not None:
+            self._publish(command)
+        self._designed(self.core.reset())
+        self.get_logger().info('inactive: zero volts published, the controller states reset; '
+                               'activate resumes control')
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
     # -- design ---------------------------------------------------------------------------
 
-    def _configure(self, values: dict[str, Any]) -> None:
+    def check_change(self, values: dict[str, Any]) -> None:
+        """Re-design for changed parameter values (ω0 the reference's, if it counts)."""
         # Raises ValueError with the reason, which rejects the change and keeps the old design.
         # The design runs here (the executor's thread); the realtime loop runs on meanwhile and
         # takes the new controllers at a cycle boundary.
@@ -327,12 +335,6 @@ class ControllerNode(Node):
         values.update(self.scheduling.values())
         self.diagnostics.publish(diagnostics_array(self, 'control loop', level, message,
                                                    values))
-
-    def destroy_node(self) -> None:
-        """Stop the loop thread, destroy the readers, then this node."""
-        release(self.loop, self.setpoint_reader, self.state_reader)
-        self.setpoint_reader = self.state_reader = None
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -39,7 +39,6 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
-from rclpy.node import Node
 from resonant_ctrl.config.factories import arm_from, trajectory_from
 from resonant_ctrl.kinematics.arm import UnreachableError
 from resonant_ctrl.kinematics.urdf import robot_description
@@ -47,11 +46,10 @@ from resonant_ctrl.loop.ik import IkCore, TipErrors
 from resonant_ctrl.monitoring import (
     DropCounter, joint_positions, joint_problem, point_problem, StampGate)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, JOINT_NAMES, LATCHED_QOS, LoopThread, ParameterGuard, release,
-    run_node, SAMPLED_QOS, stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
+    diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer, JOINT_NAMES, LATCHED_QOS, run_node,
+    SAMPLED_QOS, stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
+from resonant_ctrl.nodes.managed import ManagedNode
 from resonant_ctrl.params import IK
-from resonant_ctrl.scheduling import RealtimeStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -60,18 +58,19 @@ from visualization_msgs.msg import Marker, MarkerArray
 ELLIPSE_POINTS = 240
 
 
-class IkNode(Node):
+class IkNode(ManagedNode):
     """Inverse kinematics for the setpoints, forward kinematics for the actual tip."""
 
     def __init__(self) -> None:
-        """Declare parameters and wire the topics."""
-        super().__init__('ik')
-        self.values = declare_parameters(self, IK)
+        """Declare the parameters; configure builds the arm and wires the topics."""
+        super().__init__('ik', IK)
+
+    def configure(self) -> None:
+        """Build the arm and the IK core, publish the robot description, wire the topics."""
         self.arm = arm_from(self.values)
         #: The names of joints 1..3 in the joint states (a robot's: other joints are ignored).
         self.state_names = list(self.values['joint_names'])
         self.other_joints = self.state_names != JOINT_NAMES
-        self.guard = ParameterGuard(self, IK, self.values, self._check)
         self.drops = DropCounter(('references', 'states'))
         self.counts = {'references': 0, 'setpoints': 0, 'states': 0, 'tips': 0, 'errors': 0}
         self.last_dropped = 0
@@ -90,7 +89,6 @@ class IkNode(Node):
         self._publish_description(self.values)
         self.trail: deque[tuple[float, float, float]] = deque(maxlen=1)
         self._set_ellipse(self.values)
-        self.lockstep = self.values['mode'] == 'lockstep'
         #: Realtime: what the loop thread runs besides the references, (period [s], task).
         self.periodic: list[tuple[float, Any]] = []
         self.marker_publisher = None
@@ -108,36 +106,35 @@ class IkNode(Node):
         self.reference_reader: TakenSubscription | None = None
         if self.lockstep:
             self.create_subscription(PointStamped, 'tip/reference',
-                                     self._on_reference, qos)
+                                     self.gated(self._on_reference), qos)
         else:
             # The references come ahead in bursts: the loop thread wakes once per burst and
             # takes them all, instead of one executor event per reference.
-            self.reference_reader = TakenSubscription(self, PointStamped, 'tip/reference', qos,
-                                                      'reference_reader')
+            self.reference_reader = self.reader(PointStamped, 'tip/reference', qos,
+                                                'reference_reader')
         self.sampler: TakenSubscription | None = None
         if self.values['tip_actual_rate'] > 0.0:
-            self.sampler = TakenSubscription(self, JointState, 'joint_states', SAMPLED_QOS,
-                                             'state_sampler')
+            self.sampler = self.reader(JointState, 'joint_states', SAMPLED_QOS,
+                                       'state_sampler')
             self._every(1.0 / self.values['tip_actual_rate'], self._sample_state)
         diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
         arm = self.arm
         self.get_logger().info(
             f'arm d1={arm.base_height} l2={arm.upper_arm} l3={arm.forearm} m, elbow '
             f'{self.values["arm.elbow"]}: reach {arm.reach_min:g} to {arm.reach_max:g} m')
-        self.loop: LoopThread | None = None
-        if self.lockstep:
-            self.scheduling = enter_realtime_scheduling(self, self.values)
-        else:
-            now = time.monotonic()
-            self.due = [now + period for period, _ in self.periodic]
-            # Started by run_node once the node is built (LoopThread).
-            self.loop = LoopThread(self, self.values, self._realtime_cycle)
-            self.scheduling = RealtimeStatus()
+        self.due: list[float] = []
+        if not self.lockstep:
+            self.loop_cycle = self._realtime_cycle
+
+    def activated(self) -> None:
+        """Realtime: the loop thread's periodic tasks are due one period from now."""
+        now = time.monotonic()
+        self.due = [now + period for period, _ in self.periodic]
 
     def _every(self, period: float, task: Any) -> None:
         """Run ``task`` every ``period``: an executor timer (lockstep) or the loop thread's."""
-        if self.values['mode'] == 'lockstep':
-            self.create_timer(period, until_shutdown(self, task))
+        if self.lockstep:
+            self.create_timer(period, until_shutdown(self, self._when_active(task)))
         else:
             self.periodic.append((period, task))
 
@@ -160,7 +157,14 @@ class IkNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _check(self, values: dict) -> None:
+    def _when_active(self, task: Any) -> Any:
+        def run() -> None:
+            if self.active:
+                task()
+        return run
+
+    def check_change(self, values: dict) -> None:
+        """Take a changed arm or path: the markers, the description and the IK core."""
         arm = arm_from(values)  # raises ValueError naming the field
         self._set_ellipse(values)
         if arm != self.arm:
@@ -296,12 +300,6 @@ class IkNode(Node):
         values['rejected_parameter_changes'] = self.guard.rejected
         values.update(self.scheduling.values())
         self.diagnostics.publish(diagnostics_array(self, 'kinematics', level, message, values))
-
-    def destroy_node(self) -> None:
-        """Stop the loop thread, destroy the readers, then this node."""
-        release(self.loop, self.sampler, self.reference_reader)
-        self.sampler = self.reference_reader = None
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

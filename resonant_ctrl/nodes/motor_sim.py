@@ -44,18 +44,16 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.publisher import Publisher
 from resonant_ctrl.config import motor_bank, start_joint_positions
 from resonant_ctrl.loop.plant import FINISHED, LockstepPlant, STEPPED, WallClockPlant
 from resonant_ctrl.monitoring import (
     command_problem, command_voltages, DropCounter, Freshness, StampGate)
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, JOINT_NAMES, LoopThread, ParameterGuard, release, request_stop,
-    run_node, set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
+    diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer, JOINT_NAMES, request_stop, run_node,
+    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
+from resonant_ctrl.nodes.managed import ManagedNode
 from resonant_ctrl.params import MOTOR_SIM
-from resonant_ctrl.scheduling import RealtimeStatus
 from resonant_ctrl.status import format_finished, format_progress
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -65,16 +63,16 @@ EXIT_TIMEOUT = 3
 _TICK_OFFSET_NS = 20_000
 
 
-class MotorSimNode(Node):
+class MotorSimNode(ManagedNode):
     """Closes the loop: applies motor voltages and publishes the joint states."""
 
     def __init__(self) -> None:
-        """Declare parameters, build the motors and wire the topics."""
-        super().__init__('motor_sim')
-        self.values = declare_parameters(self, MOTOR_SIM)
-        self.guard = ParameterGuard(self, MOTOR_SIM, self.values)
+        """Declare the parameters; configure builds the motors and wires the topics."""
+        super().__init__('motor_sim', MOTOR_SIM)
         self.exit_code = 0
-        self.lockstep = self.values['mode'] == 'lockstep'
+
+    def configure(self) -> None:
+        """Build the motors (at their start angles) and the plant, and wire the topics."""
         self.ts_ns = int(round(self.values['ts'] * 1e9))
         self.motors = motor_bank(self.values)
         self.motors.reset_joints(start_joint_positions(self.values))
@@ -108,11 +106,11 @@ class MotorSimNode(Node):
         self.first_command_ns: int | None = None
         self.wall_start = time.monotonic()
         self.last_progress = self.wall_start
-        self.loop: LoopThread | None = None
         self.command_reader: TakenSubscription | None = None
         if self.lockstep:
             self.stepper = LockstepPlant(self.motors, self.ts_ns, self.total_steps)
-            self.create_subscription(JointState, 'motor_commands', self._on_command,
+            self.create_subscription(JointState, 'motor_commands',
+                                     self.gated(self._on_command),
                                      stream_qos(self.values['mode']))
             self.clock_publisher = self.create_publisher(Clock, '/clock', STREAM_QOS)
             self.started = False
@@ -121,21 +119,27 @@ class MotorSimNode(Node):
         else:
             # The loop thread takes the commands at each tick with their arrival times: the
             # amplifier's semantics (each applied from its arrival) without a wake-up of its own.
-            self.command_reader = TakenSubscription(
-                self, JointState, 'motor_commands', stream_qos(self.values['mode']),
-                'command_reader')
+            self.command_reader = self.reader(
+                JointState, 'motor_commands', stream_qos(self.values['mode']), 'command_reader')
             self.next_tick_ns = 0
         diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(
             f'{self.values["mode"]} simulation ({self.values["dynamics"]} dynamics), '
             f'ts={self.values["ts"]} s, '
             f'{self.total_steps or "unlimited"} steps, start q={self.motors_positions()}')
+        if not self.lockstep:
+            self.loop_cycle = self._realtime_cycle
+
+    def activated(self) -> None:
+        """Lockstep: the wait for the graph before step 0 starts now."""
         if self.lockstep:
-            self.scheduling = enter_realtime_scheduling(self, self.values)
-        else:
-            # Started by run_node once the node is built (LoopThread).
-            self.loop = LoopThread(self, self.values, self._realtime_cycle)
-            self.scheduling = RealtimeStatus()
+            self.waiting_since = time.monotonic()
+
+    def deactivated(self) -> None:
+        """Apply zero volts, as an amplifier that is switched off."""
+        self.voltages = [0.0, 0.0, 0.0]
+        if self.plant is not None:
+            self.plant.hold(self.voltages, time.time_ns())
 
     @property
     def stale_commands(self) -> int:
@@ -190,6 +194,8 @@ class MotorSimNode(Node):
                 and self.count_publishers(self.resolve_topic_name('motor_commands')) > 0)
 
     def _lockstep_watchdog(self) -> None:
+        if not self.active:
+            return
         now = time.monotonic()
         if not self.started:
             if self._ready():
@@ -365,12 +371,6 @@ class MotorSimNode(Node):
                 f'no valid {self.resolve_topic_name("motor_commands")} for '
                 f'{age.age():.3f} s (command_timeout {age.timeout:g} s): zero volts applied')
             self._publish_diagnostics()
-
-    def destroy_node(self) -> None:
-        """Stop the loop thread, then destroy the command reader and this node."""
-        release(self.loop, self.command_reader)
-        self.command_reader = None
-        super().destroy_node()
 
     def _publish_diagnostics(self) -> None:
         plant = self.plant

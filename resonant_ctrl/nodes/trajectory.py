@@ -44,14 +44,13 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
-from rclpy.node import Node
 from resonant_ctrl.config.factories import arm_from, trajectory_from
 from resonant_ctrl.config.run import check_path, describe_path
 from resonant_ctrl.loop.reference import CLOCK_BACK, CLOCK_JUMP, ReferenceScheduler, Release
 from resonant_ctrl.nodes.common import (
-    declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer,
-    enter_realtime_scheduling, LATCHED_QOS, ParameterGuard, run_node, SAMPLED_QOS, set_stamp,
-    stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
+    diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer, LATCHED_QOS, run_node, SAMPLED_QOS,
+    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
+from resonant_ctrl.nodes.managed import ManagedNode
 from resonant_ctrl.params import TRAJECTORY
 from resonant_ctrl.trajectory.path_trajectory import RunTrajectory
 from resonant_ctrl.trajectory.switch import SwitchedTrajectory, Trajectory
@@ -64,18 +63,18 @@ from std_msgs.msg import Float64
 SWITCH_CHECK_STEP = 0.01
 
 
-class TrajectoryNode(Node):
+class TrajectoryNode(ManagedNode):
     """Publishes the tip reference."""
 
     def __init__(self) -> None:
-        """Declare parameters and start publishing."""
-        super().__init__('trajectory')
-        self.values = declare_parameters(self, TRAJECTORY)
-        self.lockstep = self.values['mode'] == 'lockstep'
+        """Declare the parameters; configure builds the path, activate starts publishing."""
+        super().__init__('trajectory', TRAJECTORY)
+
+    def configure(self) -> None:
+        """Build the path and its scheduler, publish ω0 and wire the topics."""
         self.scheduler = ReferenceScheduler(trajectory_from(self.values), self.values['rate'],
                                             self.values['lookahead_steps'],
                                             self.values['duration'])
-        self.guard = ParameterGuard(self, TRAJECTORY, self.values, self._check)
         self.point = PointStamped()
         self.point.header.frame_id = self.values['frame_id']
         self.publisher = self.create_publisher(PointStamped, 'tip/reference',
@@ -89,7 +88,7 @@ class TrajectoryNode(Node):
         self.states_seen = False
         self.state_reader: TakenSubscription | None = None
         if self.lockstep:
-            self.create_subscription(Clock, '/clock', self._on_clock, STREAM_QOS)
+            self.create_subscription(Clock, '/clock', self.gated(self._on_clock), STREAM_QOS)
         else:
             ahead = self.values['lookahead_steps'] / self.values['rate']
             if self.values['publish_period'] >= ahead:
@@ -99,14 +98,17 @@ class TrajectoryNode(Node):
                     's), or references would arrive after their instant')
             # The simulator publishes once its subscribers (the recorder's among them) are
             # there: its first state says the loop can start.
-            self.state_reader = TakenSubscription(self, JointState, 'joint_states', SAMPLED_QOS,
-                                                  'state_reader')
+            self.state_reader = self.reader(JointState, 'joint_states', SAMPLED_QOS,
+                                            'state_reader')
             self.create_timer(self.values['publish_period'],
                               until_shutdown(self, self._on_timer))
-            if self.values['start'] == 'now':
-                self._start(time.time_ns() + self.scheduler.lookahead_ns)
         self.get_logger().info(self._describe(self.scheduler.trajectory, self.values))
-        self.scheduling = enter_realtime_scheduling(self, self.values)
+
+    def activated(self) -> None:
+        """Realtime with ``start: now``: the path starts at once."""
+        if (not self.lockstep and self.values['start'] == 'now'
+                and self.scheduler.start_ns is None):
+            self._start(time.time_ns() + self.scheduler.lookahead_ns)
 
     @staticmethod
     def _describe(trajectory: Trajectory, values: dict[str, Any]) -> str:
@@ -114,7 +116,8 @@ class TrajectoryNode(Node):
                 f'{values["ellipse.speed"]} m/s: period {trajectory.period:.6f} s, omega0 '
                 f'{trajectory.omega0:.6f} rad/s')
 
-    def _check(self, values: dict[str, Any]) -> None:
+    def check_change(self, values: dict[str, Any]) -> None:
+        """Check a changed path (its IK along one period) and switch to it."""
         trajectory = trajectory_from(values)  # raises ValueError naming the parameter
         if trajectory == self.scheduler.path:
             return
@@ -174,13 +177,15 @@ class TrajectoryNode(Node):
                 and self.count_publishers(self.resolve_topic_name('motor_commands')) > 0)
 
     def _start(self, at_ns: int) -> None:
-        if self.state_reader is not None:
-            self.state_reader.destroy()
+        if self.state_reader is not None:  # no 1 kHz states into this process from here on
+            self.release_reader(self.state_reader)
             self.state_reader = None
         start_ns = self.scheduler.start(at_ns)
         self.get_logger().info(f'path starts at stamp {start_ns} ns')
 
     def _on_timer(self) -> None:
+        if not self.active:
+            return
         now = time.time_ns()
         if self.scheduler.start_ns is None:
             if not self._graph_ready():
@@ -210,13 +215,6 @@ class TrajectoryNode(Node):
             'rejected_parameter_changes': self.guard.rejected}
         values.update(self.scheduling.values())
         self.diagnostics.publish(diagnostics_array(self, 'reference', level, message, values))
-
-    def destroy_node(self) -> None:
-        """Destroy the state reader (if the path never started), then this node."""
-        if self.state_reader is not None:
-            self.state_reader.destroy()
-            self.state_reader = None
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

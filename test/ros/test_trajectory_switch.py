@@ -22,12 +22,16 @@ def node():
     import rclpy
     from resonant_ctrl.nodes.common import LATCHED_QOS
     from resonant_ctrl.nodes.trajectory import TrajectoryNode
+    from rclpy.lifecycle import TransitionCallbackReturn
+    SUCCESS = TransitionCallbackReturn.SUCCESS
     from std_msgs.msg import Float64
     with ros_domain() as domain:
         rclpy.init(args=['--ros-args', '--params-file', str(CONFIG)], domain_id=domain)
         trajectory = listener = None
         try:
             trajectory = TrajectoryNode()
+            # Active (lockstep: no loop thread); the tests call its callbacks.
+            assert trajectory.trigger_configure() == trajectory.trigger_activate() == SUCCESS
             listener = rclpy.create_node('omega0_listener')
             received: list[float] = []
             listener.create_subscription(Float64, 'trajectory/omega0',
