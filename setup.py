@@ -7,7 +7,7 @@ from setuptools import find_packages, setup
 
 PACKAGE = 'resonant_ctrl'
 
-NODES = ['trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger']
+NODES = ['trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger', 'container']
 
 setup(
     name=PACKAGE,

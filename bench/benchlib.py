@@ -568,9 +568,12 @@ def run_graph(mode: str, loops: int, domain_id: int, bag: Path | None = None,
               probe_out: Path | None = None, log_path: Path | None = None,
               sample_interval: float = 1.0,
               overrides: dict[str, dict[str, Any]] | None = None,
-              extra_args: dict[str, list[str]] | None = None) -> dict[str, Any]:
+              extra_args: dict[str, list[str]] | None = None,
+              compose: bool = False) -> dict[str, Any]:
     """
     Run the whole graph as ``resonant-ctrl run`` does (without the analysis); sample /proc.
+
+    ``compose``: the graph's nodes in one process (``run --compose``), sampled as ``graph``.
 
     The plan is ``resonant_ctrl.graph.plan_graph`` of the default config; with ``probe_out``
     the simulator runs as ``bench/probe_motor_sim.py`` (the same node, timestamped);
@@ -585,7 +588,7 @@ def run_graph(mode: str, loops: int, domain_id: int, bag: Path | None = None,
     log = LineLog(log_path)
     with tempfile.TemporaryDirectory(prefix='bench_graph_') as work:
         plan = plan_graph(default_config(), Path(work), mode, loops, bag, domain_id,
-                          overrides=overrides)
+                          overrides=overrides, compose=compose)
         nodes = []
         for launch in plan.nodes:
             if launch.name == 'motor_sim' and probe_out is not None:
@@ -599,8 +602,13 @@ def run_graph(mode: str, loops: int, domain_id: int, bag: Path | None = None,
             nodes.append(launch)
         plan = dataclasses.replace(plan, nodes=nodes)
         supervisor = Supervisor(plan, out=log)
-        sampler = ProcSampler(lambda: {name: p.pid for name, p in supervisor.processes.items()
-                                       if p.returncode is None}, sample_interval).start()
+
+        def pids() -> dict[str, int]:  # one entry per process (a composed one: its name)
+            running = {launch.name: supervisor.processes.get(launch.node_names[0])
+                       for launch in plan.nodes}
+            return {name: p.pid for name, p in running.items()
+                    if p is not None and p.returncode is None}
+        sampler = ProcSampler(pids, sample_interval).start()
         start = time.monotonic()
         try:
             code = supervisor.run()

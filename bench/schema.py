@@ -128,11 +128,12 @@ OUTPUTS: dict[str, Output] = {
                  'graph/windows_10s')),
     'lockstep': Output(
         figures=('lockstep real-time factor, * loops with recording',
-                 'wall time per lockstep step', 'CPU-seconds per simulated second', 'bag size',
-                 *_GRAPH_CPU),
+                 'lockstep real-time factor composed, * loops with recording',
+                 'wall time per lockstep step', 'CPU-seconds per simulated second',
+                 'CPU-seconds per simulated second composed', 'bag size', *_GRAPH_CPU),
         details=('loops', 'steps', 'recorded', 'loadavg_end', 'floor/wall_s', 'floor/cpu_cores',
                  'graph/rtf', 'graph/wall_s', 'graph/cpu_cores/motor_sim', 'graph/bag_bytes',
-                 'graph/kept_bag')),
+                 'graph/kept_bag', 'composed/rtf', 'composed/cpu_cores/graph')),
     'analysis': Output(
         figures=('resonant-ctrl analyze, 5-loop bag (with plots)',
                  'resonant-ctrl analyze --no-plots',

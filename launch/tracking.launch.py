@@ -4,6 +4,7 @@ Launch the tracking graph: trajectory, ik, controller, motor_sim and (with bag:=
     ros2 launch resonant_ctrl tracking.launch.py mode:=lockstep loops:=5 bag:=out/run1
     ros2 launch resonant_ctrl tracking.launch.py domain_id:=42
     ros2 launch resonant_ctrl tracking.launch.py namespace:=arm1 bag:=out/arm1
+    ros2 launch resonant_ctrl tracking.launch.py compose:=true   # the four in one process
 
 The run's parameters are config/tracking.yaml (or config:=FILE) with the run's choices on top,
 computed by the same code as ``resonant-ctrl run`` (resonant_ctrl.graph.plan). The launch
@@ -33,7 +34,8 @@ from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
-from resonant_ctrl.graph.plan import graph_remaps, LOGGER, normalize_namespace, plan_graph
+from resonant_ctrl.graph.plan import (
+    COMPOSED, graph_remaps, LOGGER, normalize_namespace, plan_graph)
 from resonant_ctrl.graph.supervisor import LOGGER_STOP_TIMEOUT, STOP_TIMEOUT
 
 
@@ -64,11 +66,18 @@ def _graph(context, *args, **kwargs):
                       loops=int(LaunchConfiguration('loops').perform(context)),
                       bag=Path(bag) if bag else None,
                       domain_id=_domain_id(LaunchConfiguration('domain_id').perform(context)),
-                      namespace=namespace)
+                      namespace=namespace,
+                      compose=LaunchConfiguration('compose').perform(context).lower() in (
+                          'true', '1', 'yes'))
     # The plan's environment decides the domain and the discovery range, as for run. The
     # namespace is given whole (absolute), so that a PushROSNamespace is not applied twice.
-    nodes = {launch.name: Node(package='resonant_ctrl', executable=launch.name,
-                               name=launch.name, namespace=plan.namespace, output='screen',
+    # A composed process (compose:=true) is the container with its nodes as arguments; its
+    # nodes keep their own names.
+    nodes = {launch.name: Node(package='resonant_ctrl',
+                               executable='container' if launch.members else launch.name,
+                               arguments=list(launch.members),
+                               **({} if launch.members else {'name': launch.name}),
+                               namespace=plan.namespace, output='screen',
                                parameters=[str(plan.params_file)],
                                remappings=graph_remaps(plan.namespace),
                                # SIGINT, then as long as run waits before SIGTERM.
@@ -80,7 +89,8 @@ def _graph(context, *args, **kwargs):
                                        'FASTDDS_DEFAULT_PROFILES_FILE',
                                        'FASTDDS_BUILTIN_TRANSPORTS') if key in launch.env})
              for launch in plan.nodes}
-    stop = RegisterEventHandler(OnProcessExit(target_action=nodes['motor_sim'],
+    simulator = nodes.get('motor_sim') or nodes[COMPOSED]
+    stop = RegisterEventHandler(OnProcessExit(target_action=simulator,
                                               on_exit=[EmitEvent(event=Shutdown(
                                                   reason='simulation finished'))]))
     return list(nodes.values()) + [stop]
@@ -99,6 +109,9 @@ def generate_launch_description():
         DeclareLaunchArgument('config',
                               default_value=os.path.join(share, 'config', 'tracking.yaml'),
                               description='ROS 2 params file'),
+        DeclareLaunchArgument('compose', default_value='false',
+                              description='true: trajectory, ik, controller and motor_sim in '
+                                          'one process (the container), as run --compose'),
         DeclareLaunchArgument('namespace', default_value='',
                               description='ROS namespace of the graph, e.g. arm1 (added to a '
                                           'PushROSNamespace around this file); /clock and '

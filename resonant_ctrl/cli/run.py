@@ -54,6 +54,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='ROS 2 params file (default: config/tracking.yaml)')
     parser.add_argument('--bag', type=Path, default=None,
                         help='record to this rosbag2 directory (must not exist)')
+    parser.add_argument('--compose', action='store_true',
+                        help='run trajectory, ik, controller and motor_sim in one process, as '
+                             'a component container (resonant_ctrl.nodes.container); the '
+                             'recorder stays in its own (docs/performance.md)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID for the graph, 0..232 (default: inherit '
                              'ROS_DOMAIN_ID, else 0); discovery stays on this host unless '
@@ -95,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             plan = plan_graph(config, Path(work), args.mode, args.loops, args.bag,
                               args.domain_id, overrides=parse_overrides(args.param),
-                              namespace=args.namespace, skip=tuple(args.skip))
+                              namespace=args.namespace, skip=tuple(args.skip),
+                              compose=args.compose)
         except ValueError as error:
             print(f'resonant-ctrl run: error: {error}', file=sys.stderr)
             return 2

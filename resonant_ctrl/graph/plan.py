@@ -34,6 +34,10 @@ SIM_TIME_NODES = ('trajectory', 'ik', 'controller')
 #: The nodes a run may leave to be started elsewhere (``skip``; another host, docs/network.md):
 #: the simulator and the logger drive and end the run, so they always run here.
 SKIPPABLE_NODES = ('trajectory', 'ik', 'controller')
+#: The process of a composed graph (``run --compose``), and its log format: each line names
+#: its node, for the supervisor (:data:`resonant_ctrl.nodes.container.LOG_FORMAT`).
+COMPOSED = 'graph'
+COMPOSED_LOG_FORMAT = '[{name}] [{severity}] {message}'
 #: Least free space on the bag's file system for ``resonant-ctrl run`` to start recording.
 MIN_FREE_BYTES = 2**20
 #: What a run of the default graph records per second of simulated time (measured: 1.5 MiB
@@ -43,11 +47,19 @@ BAG_BYTES_PER_SECOND = 330_000
 
 @dataclass(frozen=True)
 class NodeLaunch:
-    """One node process: its name, command line and environment."""
+    """One process: its name, command line and environment, and the nodes it runs."""
 
     name: str
     command: list[str]
     env: dict[str, str] = field(repr=False)
+    #: The graph's nodes in a composed process (:mod:`resonant_ctrl.nodes.container`); empty
+    #: for a process of one node, ``name``.
+    members: tuple[str, ...] = ()
+
+    @property
+    def node_names(self) -> tuple[str, ...]:
+        """Return the names of the nodes this process runs."""
+        return self.members or (self.name,)
 
 
 @dataclass(frozen=True)
@@ -154,7 +166,8 @@ def check_bag_path(bag: Path) -> int:
 def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int = 5,
                bag: Path | None = None, domain_id: int | None = None,
                overrides: dict[str, dict[str, Any]] | None = None,
-               namespace: str = '/', skip: tuple[str, ...] = ()) -> GraphPlan:
+               namespace: str = '/', skip: tuple[str, ...] = (),
+               compose: bool = False) -> GraphPlan:
     """
     Build the launch plan of a run.
 
@@ -179,6 +192,9 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
     skip
         Nodes of :data:`SKIPPABLE_NODES` not to start, because they run elsewhere (another
         host): the params file keeps their sections, the other nodes wait for them as usual.
+    compose
+        Run the graph's nodes (those not skipped) in one process, :data:`COMPOSED` (the
+        recorder stays in its own).
 
     Returns
     -------
@@ -236,9 +252,17 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
         ros_args += ['-r', f'__ns:={namespace}']
     for topic, target in graph_remaps(namespace):
         ros_args += ['-r', f'{topic}:={target}']
+    started = [name for name in names if name not in skip]
+    composed = [name for name in started if compose and name in GRAPH_NODES]
     nodes = [NodeLaunch(name, [sys.executable, '-m', f'resonant_ctrl.nodes.{name}', *ros_args,
                                '-r', f'__node:={name}', '--params-file', str(params_file)], env)
-             for name in names if name not in skip]
+             for name in started if name not in composed]
+    if composed:
+        nodes.append(NodeLaunch(
+            COMPOSED, [sys.executable, '-m', 'resonant_ctrl.nodes.container', *composed,
+                       *ros_args, '--params-file', str(params_file)],
+            {**env, 'RCUTILS_CONSOLE_OUTPUT_FORMAT': COMPOSED_LOG_FORMAT},
+            members=tuple(composed)))
     return GraphPlan(nodes=nodes, params_file=params_file, parameters=data, config=run,
                      namespace=namespace, period=run.period, loops=loops, duration=duration,
                      mode=run.mode, bag=bag, bag_free=free)

@@ -29,7 +29,7 @@ import time
 from typing import Any, IO
 
 from resonant_ctrl.graph.lifecycle import ACTIVATION_ORDER, LifecycleManager, SERVICE_TIMEOUT
-from resonant_ctrl.graph.plan import GraphPlan, LOGGER
+from resonant_ctrl.graph.plan import GraphPlan, LOGGER, NodeLaunch
 from resonant_ctrl.status import parse_status
 import yaml
 
@@ -102,6 +102,7 @@ class Supervisor:
         """Prepare; nothing starts before :meth:`run`."""
         self.plan = plan
         self.out = out
+        #: Each node's process (a composed process is there once per node).
         self.processes: dict[str, subprocess.Popen] = {}
         self.lines: queue.Queue = queue.Queue()
         self.failures: list[str] = []
@@ -124,11 +125,11 @@ class Supervisor:
     # -- processes ------------------------------------------------------------------------
 
     def _start(self) -> None:
-        width = max(len(n.name) for n in self.plan.nodes)
+        width = max(len(n) for launch in self.plan.nodes for n in launch.node_names)
         managed = self._unmanaged_start()
         for launch in self.plan.nodes:
             command = list(launch.command)
-            if launch.name in ACTIVATION_ORDER:  # brought up by _bring_up
+            if any(n in ACTIVATION_ORDER for n in launch.node_names):  # see _bring_up
                 command += ['--params-file', str(managed)]
             if _SETPRIV:
                 command = [_SETPRIV, '--pdeathsig', 'SIGTERM', '--'] + command
@@ -136,9 +137,10 @@ class Supervisor:
                 command, env=launch.env, stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
                 start_new_session=True)
-            self.processes[launch.name] = process
+            for name in launch.node_names:  # a composed process: one entry per node
+                self.processes[name] = process
             reader = threading.Thread(target=self._read, daemon=True,
-                                      args=(launch.name.ljust(width), process.stdout))
+                                      args=(launch, width, process.stdout))
             reader.start()
             self._readers.append(reader)
 
@@ -154,9 +156,18 @@ class Supervisor:
                                         for name in ACTIVATION_ORDER}))
         return path
 
-    def _read(self, name: str, stream: IO[str]) -> None:
+    def _read(self, launch: NodeLaunch, width: int, stream: IO[str]) -> None:
+        """Queue each line with its node: a composed process prefixes it (``[controller] ``)."""
+        prefixes = {f'[{n}] ': n for n in launch.members}
         for line in stream:
-            self.lines.put((name, line.rstrip('\n')))
+            name = launch.name
+            if prefixes and line.startswith('['):
+                head = line[:line.find('] ') + 2]
+                # The logger's name: the node's, after its namespace (arm1.controller).
+                node = prefixes.get('[' + head[1:].rsplit('.', 1)[-1])
+                if node is not None:
+                    name, line = node, line[len(head):]
+            self.lines.put((name.ljust(width), line.rstrip('\n')))
 
     def _stop(self, names: list[str]) -> None:
         for name in names:
@@ -243,7 +254,7 @@ class Supervisor:
     def _scheduled(self, name: str, what: str) -> None:
         """Print one line once every graph node has said what scheduling it got."""
         self.scheduling[name] = what
-        graph = [n.name for n in self.plan.nodes if n.name != LOGGER]
+        graph = [n for launch in self.plan.nodes for n in launch.node_names if n != LOGGER]
         if self.plan.mode == 'realtime' and len(self.scheduling) == len(graph):
             self._print('[run] scheduling: ' + '; '.join(
                 f'{n} {self.scheduling[n]}' for n in graph if n in self.scheduling))
@@ -320,7 +331,8 @@ class Supervisor:
         if not managed:
             return True
         started = time.monotonic()
-        env = next(launch.env for launch in self.plan.nodes if launch.name in managed)
+        env = next(launch.env for launch in self.plan.nodes
+                   if any(n in managed for n in launch.node_names))
         self.lifecycle = lifecycle = LifecycleManager(managed, self.plan.namespace, env)
 
         def alive() -> bool:
@@ -414,9 +426,11 @@ class Supervisor:
             if interrupted and previous is not None:
                 signal.signal(signal.SIGINT, previous)
         reported = {failure.split(' ', 1)[0] for failure in self.failures}
-        for name, process in self.processes.items():
-            if name not in reported and process.returncode not in (0, -signal.SIGINT, None):
-                self.failures.append(f'{name} {describe_exit(process.returncode)}')
+        for launch in self.plan.nodes:
+            process = self.processes[launch.node_names[0]]
+            if (not reported & {launch.name, *launch.node_names}
+                    and process.returncode not in (0, -signal.SIGINT, None)):
+                self.failures.append(f'{launch.name} {describe_exit(process.returncode)}')
         if self.lifecycle is not None:  # once every node has stopped: no one sees it leave
             self.lifecycle.close()
         self._finish_output()

@@ -9,7 +9,7 @@ import signal
 import sys
 import threading
 import traceback
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -425,13 +425,27 @@ def make_executor() -> Any:
         return SingleThreadedExecutor()
 
 
+#: One node of a process: its factory, and its name and specs (for the argument check).
+NodeEntry = tuple[Callable[[], Node], Optional[str], Optional[Sequence[ParamSpec]]]
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              name: str | None = None, specs: Sequence[ParamSpec] | None = None,
              exit_process: bool = True) -> int:
     """
     Create the node, spin it until shutdown, and clean up; return the exit code.
 
-    With ``exit_process`` (the nodes' ``main``) the node's participant leaves Fast DDS's
+    One node in its process: :func:`run_nodes` of ``[(factory, name, specs)]``.
+    """
+    return run_nodes([(factory, name, specs)], args, exit_process)
+
+
+def run_nodes(entries: Sequence[NodeEntry], args: list[str] | None = None,
+              exit_process: bool = True) -> int:
+    """
+    Create the nodes, spin them on one executor until shutdown, and clean up; return the exit code.
+
+    With ``exit_process`` (the nodes' ``main``) the process's participant leaves Fast DDS's
     shared-memory transport out (:func:`resonant_ctrl.graph.transport.graph_transport`, also
     when started by ``ros2 run``), and the process ends here, by ``os._exit`` once
     everything is closed and the output flushed: the Kilted EventsExecutor's destructor
@@ -443,18 +457,22 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     SIGINT and SIGTERM end the spinning (the process's own handlers, not rclpy's, which shut
     the context down from the signal handler while a callback may still be publishing: the
     "publisher's context is invalid" FATAL tracebacks at the end of a run); the executor, the
-    node and then the context are shut down in that order. A node that finishes by itself
-    calls :func:`request_stop` (or ``rclpy.shutdown()``). With ``name`` and
-    ``specs``, the params files and ``-p`` overrides of the command line are checked first
-    (:func:`resonant_ctrl.config.check_node_arguments`). A bad configuration (that check, a
-    params file rcl cannot parse, a ``ValueError`` or a parameter exception while building the
-    node) is reported in one line with exit code 2, before anything is created.
+    nodes and then the context are shut down in that order. A node that finishes by itself
+    calls :func:`request_stop` (or ``rclpy.shutdown()``), which ends the process, all its
+    nodes. Managed nodes with ``autostart`` are configured and activated in the order given.
+    With a name and specs, the params files and ``-p`` overrides of the command line are
+    checked first (:func:`resonant_ctrl.config.check_node_arguments`). A bad configuration
+    (that check, a params file rcl cannot parse, a ``ValueError`` or a parameter exception
+    while building a node) is reported in one line with exit code 2, before anything runs.
+    The exit code is the first non-zero one of the nodes.
     """
     argv = list(args if args is not None else sys.argv)
+    name = None
     try:
-        if name is not None and specs is not None:
-            check_node_arguments(name, specs, argv)
-        if exit_process:  # the node's own process, however started (ros2 run, launch, run)
+        for _, name, specs in entries:
+            if name is not None and specs is not None:
+                check_node_arguments(name, specs, argv)
+        if exit_process:  # the nodes' own process, however started (ros2 run, launch, run)
             os.environ.update(graph_transport(os.environ))
         _Stop.requested = False
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -467,16 +485,19 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         print(f'[ERROR] {name or "node"}: cannot start: {str(error).splitlines()[0]}',
               file=sys.stderr)
         return 2
-    node = None
+    nodes: list[Node] = []
     executor = None
     code = 0
     try:
-        node = factory()
+        for factory, name, _ in entries:
+            nodes.append(factory())
         executor = make_executor()
-        executor.add_node(node)
-        start_up = getattr(node, 'start_up', None)
-        if start_up is not None:  # a managed node: configure and activate (autostart)
-            start_up()
+        for node in nodes:
+            executor.add_node(node)
+        for node, (_, name, _) in zip(nodes, entries):
+            start_up = getattr(node, 'start_up', None)
+            if start_up is not None:  # a managed node: configure and activate (autostart)
+                start_up()
         # spin_once in a loop rather than spin(): the EventsExecutor's spin() in the Kilted
         # wheels busy-waits at 100 % CPU and ignores SIGTERM (measured: see docs/performance.md).
         while rclpy.ok() and not _Stop.requested:
@@ -492,13 +513,18 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
             raise
     finally:
         if executor is not None:
-            # Before the node goes, so that no callback of it stays registered.
+            # Before the nodes go, so that no callback of theirs stays registered.
             try:
-                executor.remove_node(node)
+                for node in nodes:
+                    executor.remove_node(node)
                 executor.shutdown()
-            except Exception as error:  # noqa: B902 - report, and still destroy the node
+            except Exception as error:  # noqa: B902 - report, and still destroy the nodes
                 print(f'[WARN] {name or "node"}: executor shutdown: {error}', file=sys.stderr)
-        if node is not None:
+        for node in nodes:  # every loop first: no node's loop runs on while another goes
+            stop_loop = getattr(node, 'stop_loop', None)
+            if stop_loop is not None:
+                stop_loop()
+        for node in nodes:
             node.destroy_node()  # may set exit_code (the recorder closes its bag here)
             code = code or getattr(node, 'exit_code', 0)
         rclpy.try_shutdown()

@@ -213,7 +213,7 @@ class ManagedNode(LifecycleNode):
 
     def _deactivate(self) -> None:
         self.active = False
-        self._stop_loop()
+        self.stop_loop()
         self.deactivated()
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -233,7 +233,8 @@ class ManagedNode(LifecycleNode):
         self._release()
         return SUCCESS
 
-    def _stop_loop(self) -> None:
+    def stop_loop(self) -> None:
+        """Stop the loop thread, if one runs (the node stays active)."""
         if self.loop is not None:
             self.loop.stop()
             self.loop = None
@@ -241,7 +242,7 @@ class ManagedNode(LifecycleNode):
     def _release(self) -> None:
         """Stop the loop, destroy the readers and every entity created since configure."""
         self.active = self.configured = False
-        self._stop_loop()
+        self.stop_loop()
         self._held.clear()
         for reader in self._readers:
             reader.destroy()
@@ -255,7 +256,7 @@ class ManagedNode(LifecycleNode):
     def destroy_node(self) -> None:
         """Stop the loop thread and destroy the readers, then the node (no transition)."""
         self.active = False
-        self._stop_loop()
+        self.stop_loop()
         for reader in self._readers:
             reader.destroy()
         self._readers.clear()

@@ -3,7 +3,8 @@ The real node graph, as separate processes started by ``resonant-ctrl run``.
 
 One 5-loop lockstep run with recording is shared by several checks: the per-loop error pattern
 of the paper's Table 1, nothing lost, and bit-for-bit agreement with the pure-Python closed-loop
-simulation of the same configuration (the oracle). A second run checks determinism.
+simulation of the same configuration (the oracle). Two more runs check determinism, one of them
+composed (``--compose``: the four nodes in one process).
 """
 
 from pathlib import Path
@@ -114,12 +115,16 @@ def test_a_lemniscate_run_equals_the_closed_loop_oracle(tmp_path):
     assert errors[1] < 0.01  # measured 0.0047862 mm (simulate_run)
 
 
-def test_two_lockstep_runs_are_identical(tmp_path):
+def test_two_lockstep_runs_are_identical_separate_or_composed(tmp_path):
+    """Deterministic, and the same whether the nodes run in their processes or in one."""
     tables = []
     data = []
-    for name in ('first', 'second'):
+    for name, layout in (('separate', ()), ('composed', ('--compose',))):
         bag = tmp_path / name
-        resonant_ctrl('run', '--loops', 1, '--bag', bag, '--no-analysis')
+        result = resonant_ctrl('run', '--loops', 1, '--bag', bag, '--no-analysis', *layout)
+        # The supervisor read each node's lines out of the composed process.
+        assert '[run] lifecycle: controller, ik, trajectory, motor_sim active' in result.stdout
+        assert re.search(r'^\[motor_sim +\] \[INFO\] finished: ', result.stdout, re.M)
         tables.append([(loop.max_error_mm, loop.rms_error_mm, loop.joint_max_error_rad)
                        for loop in analyze(bag).table.loops])
         series = BagReader(bag).series(['/motor_commands', '/joint_states'])

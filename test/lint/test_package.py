@@ -10,7 +10,8 @@ import xml.etree.ElementTree as ElementTree
 import pytest
 from support import ROOT
 
-EXECUTABLES = ('trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger', 'resonant-ctrl')
+EXECUTABLES = ('trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger', 'container',
+               'resonant-ctrl')
 
 
 def test_package_xml_is_format_3_ament_python():
