@@ -9,23 +9,23 @@
     mode: lockstep            # lockstep | realtime
     ts: 0.001                 # s: the sample time of the motors, controllers and references
     frame_id: base_link       # frame of the tip points
-    ellipse:                  # the tip reference (trajectory; motor_sim for the start pose)
-      semi_major: 0.2         # m  (paper)
-      semi_minor: 0.1         # m  (paper)
+    path:                     # the tip reference (trajectory; motor_sim for the start pose)
+      kind: ellipse           # ellipse (paper) | plane_ellipse | circle | lemniscate |
+                              #   rounded_rectangle | lissajous (docs/paths.md)
       center: [0.0, 0.5, 0.2] # m, base frame (of every path.kind); the ellipse: plane z = 0.2
       yaw: 0.0                # rad, about the path's normal
       speed: 0.2              # m/s along the curve (paper); speed.law cosine: its mean level
       start_phase: 0.0        # rad
-    path:                     # docs/paths.md; each kind reads its own group
-      kind: ellipse           # ellipse (paper) | plane_ellipse | circle | lemniscate |
-                              #   rounded_rectangle | lissajous
       normal: [0.0, 0.0, 1.0] # plane of every kind but ellipse (horizontal)
       circle: {radius: 0.1}
       lemniscate: {half_length: 0.2}
       rounded_rectangle: {length: 0.3, width: 0.2, corner_radius: 0.05}
       lissajous: {a: 0.2, b: 0.1, phase: 0.0}
+    ellipse:                  # path.kind ellipse and plane_ellipse
+      semi_major: 0.2         # m  (paper)
+      semi_minor: 0.1         # m  (paper)
     speed:
-      law: constant           # constant | cosine: v = ellipse.speed (1 + amplitude cos(2 pi
+      law: constant           # constant | cosine: v = path.speed (1 + amplitude cos(2 pi
       amplitude: 0.3          #   harmonic s / perimeter))
       harmonic: 1
     arm:                      # 3-joint anthropomorphic arm (ik; motor_sim for the start pose)

@@ -207,19 +207,6 @@ ELLIPSE = [
               'plane_ellipse)', 'm', low=0.0, high=5.0, exclusive_low=True),
     ParamSpec('ellipse.semi_minor', 0.1, 'semi-minor axis b (<= a) (path.kind ellipse and '
               'plane_ellipse)', 'm', low=0.0, high=5.0, exclusive_low=True),
-    ParamSpec('ellipse.center', [0.0, 0.5, 0.2], 'centre (x, y, z) of the path in the base '
-              'frame, every path.kind; path.kind ellipse lies in the plane z = center[2]', 'm',
-              low=-10.0, high=10.0, length=3),
-    ParamSpec('ellipse.yaw', 0.0, 'rotation of the path about its plane normal (path.kind '
-              'ellipse: of the major axis about z), every path.kind', 'rad',
-              low=-math.pi, high=math.pi),
-    ParamSpec('ellipse.speed', 0.2, 'tip speed along the path: speed.law constant: the '
-              'speed; cosine: its mean level v0', 'm/s', low=0.0, high=10.0,
-              exclusive_low=True),
-    ParamSpec('ellipse.start_phase', 0.0, 'where the tip is at t = 0: path.kind ellipse and '
-              'plane_ellipse: the parametric angle from the +a end of the major axis; the '
-              'other kinds: the loop angle 2 pi s / perimeter from their start point', 'rad',
-              low=-2 * math.pi, high=2 * math.pi),
 ]
 
 #: The ``path.kind`` values: the curve of the tip (:func:`trajectory_from`, docs/paths.md).
@@ -230,11 +217,25 @@ SPEED_LAWS = ('constant', 'cosine')
 
 PATH = [
     ParamSpec('path.kind', 'ellipse', 'the tip path: ellipse = the horizontal ellipse of '
-              'ellipse.* (the paper one); plane_ellipse = the same semi-axes in the plane of '
-              'path.normal; circle, lemniscate (figure eight), rounded_rectangle (straight '
-              'edges and quarter circles), lissajous (1:2 Lissajous curve) by path.<kind>.*; '
-              'each centred at ellipse.center, turned by ellipse.yaw about path.normal '
+              'ellipse.semi_major and semi_minor (the paper one); plane_ellipse = the same '
+              'semi-axes in the plane of path.normal; circle, lemniscate (figure eight), '
+              'rounded_rectangle (straight edges and quarter circles), lissajous (1:2 '
+              'Lissajous curve) by path.<kind>.*; '
+              'each centred at path.center, turned by path.yaw about path.normal '
               '(docs/paths.md)', choices=PATH_KINDS),
+    ParamSpec('path.center', [0.0, 0.5, 0.2], 'centre (x, y, z) of the path in the base '
+              'frame, every path.kind; path.kind ellipse lies in the plane z = center[2] '
+              '(formerly ellipse.center)', 'm', low=-10.0, high=10.0, length=3),
+    ParamSpec('path.yaw', 0.0, 'rotation of the path about its plane normal (path.kind '
+              'ellipse: of the major axis about z), every path.kind (formerly ellipse.yaw)',
+              'rad', low=-math.pi, high=math.pi),
+    ParamSpec('path.speed', 0.2, 'tip speed along the path: speed.law constant: the '
+              'speed; cosine: its mean level v0 (formerly ellipse.speed)', 'm/s', low=0.0,
+              high=10.0, exclusive_low=True),
+    ParamSpec('path.start_phase', 0.0, 'where the tip is at t = 0: path.kind ellipse and '
+              'plane_ellipse: the parametric angle from the +a end of the major axis; the '
+              'other kinds: the loop angle 2 pi s / perimeter from their start point (formerly '
+              'ellipse.start_phase)', 'rad', low=-2 * math.pi, high=2 * math.pi),
     ParamSpec('path.normal', [0.0, 0.0, 1.0], 'normal of the plane of the path (any non-zero '
               'vector, normalised; the loop turns counter-clockwise about it), every path.kind '
               'but ellipse (horizontal)', low=-1.0, high=1.0, length=3),
@@ -258,9 +259,9 @@ PATH = [
     ParamSpec('path.lissajous.phase', 0.0, 'path.kind lissajous: phase of the second '
               'harmonic, |cos phase| >= 0.05 (0 = a figure eight)', 'rad', low=-math.pi,
               high=math.pi),
-    ParamSpec('speed.law', 'constant', 'tip speed along the path: constant = ellipse.speed; '
-              'cosine = ellipse.speed (1 + speed.amplitude cos(2 pi speed.harmonic s / '
-              'perimeter)), period perimeter / (ellipse.speed sqrt(1 - amplitude^2))',
+    ParamSpec('speed.law', 'constant', 'tip speed along the path: constant = path.speed; '
+              'cosine = path.speed (1 + speed.amplitude cos(2 pi speed.harmonic s / '
+              'perimeter)), period perimeter / (path.speed sqrt(1 - amplitude^2))',
               choices=SPEED_LAWS),
     ParamSpec('speed.amplitude', 0.3, 'speed.law cosine: relative swing a of the speed',
               low=-0.99, high=0.99),
@@ -268,8 +269,16 @@ PATH = [
               high=20),
 ]
 
-#: What each ``path.kind`` reads besides ``ellipse.center``, ``ellipse.yaw``, the speed
-#: (``ellipse.speed``, ``speed.*``) and ``ellipse.start_phase``.
+#: Parameters renamed, old name -> new: a params file, a ``-p`` or a recorded run that uses an
+#: old name is read as the new one, with a warning (:func:`resonant_ctrl.config.files.
+#: rename_deprecated`); so does a node started by hand, whose command line is renamed before
+#: rclpy reads it (:func:`resonant_ctrl.config.node_args.rename_deprecated_arguments`).
+DEPRECATED_NAMES: dict[str, str] = {
+    'ellipse.center': 'path.center', 'ellipse.yaw': 'path.yaw',
+    'ellipse.speed': 'path.speed', 'ellipse.start_phase': 'path.start_phase'}
+
+#: What each ``path.kind`` reads besides ``path.center``, ``path.yaw``, the speed
+#: (``path.speed``, ``speed.*``) and ``path.start_phase``.
 PATH_KIND_PARAMETERS: dict[str, tuple[str, ...]] = {
     'ellipse': ('ellipse.semi_major', 'ellipse.semi_minor'),
     'plane_ellipse': ('ellipse.semi_major', 'ellipse.semi_minor', 'path.normal'),
@@ -669,7 +678,7 @@ NODE_PARAMETERS: dict[str, list[ParamSpec]] = {
 GRAPH_NODES = ('trajectory', 'ik', 'controller', 'motor_sim')
 
 #: The quantities several nodes need, declared once for the run (the ``/**`` section of a
-#: params file): the mode, the sample time, the tip frame, the tip path (``ellipse.*``,
+#: params file): the mode, the sample time, the tip frame, the tip path (``path.*``, ``ellipse.*``,
 #: ``path.*``, ``speed.*``), the arm and the motor models. Each node that needs one declares
 #: it as its own parameter; a run configuration in which two nodes would get different values
 #: is refused (:mod:`resonant_ctrl.config.run`).

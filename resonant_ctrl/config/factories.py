@@ -32,16 +32,16 @@ def plants_from(values: Mapping[str, Any]) -> tuple[MotorPlant, ...]:
 
 
 def ellipse_from(values: Mapping[str, Any]) -> Ellipse:
-    """Return the :class:`~resonant_ctrl.trajectory.Ellipse` the ``ellipse.*`` values describe."""
+    """Return the :class:`~resonant_ctrl.trajectory.Ellipse` of the ellipse and path values."""
     return Ellipse(a=values['ellipse.semi_major'], b=values['ellipse.semi_minor'],
-                   center=tuple(values['ellipse.center']), yaw=values['ellipse.yaw'],
-                   speed=values['ellipse.speed'], start_phase=values['ellipse.start_phase'])
+                   center=tuple(values['path.center']), yaw=values['path.yaw'],
+                   speed=values['path.speed'], start_phase=values['path.start_phase'])
 
 
 #: The fields every path and speed law takes from the shared placement and speed parameters.
 _FIELD_PARAMETERS = {
-    'center': 'ellipse.center', 'yaw': 'ellipse.yaw', 'rotation': 'ellipse.yaw',
-    'speed': 'ellipse.speed', 'v0': 'ellipse.speed', 'start_phase': 'ellipse.start_phase',
+    'center': 'path.center', 'yaw': 'path.yaw', 'rotation': 'path.yaw',
+    'speed': 'path.speed', 'v0': 'path.speed', 'start_phase': 'path.start_phase',
     'normal': 'path.normal', 'amplitude': 'speed.amplitude', 'cycles': 'speed.harmonic'}
 #: Each ``path.kind``: the path class and its own fields, each from its parameter. A new kind is
 #: an entry here and its parameters in :data:`resonant_ctrl.params.PATH_KIND_PARAMETERS`.
@@ -60,15 +60,15 @@ PATH_BUILDERS: dict[str, tuple[type, dict[str, str]]] = {
 
 def trajectory_from(values: Mapping[str, Any]) -> RunTrajectory:
     """
-    Return the tip trajectory the ``ellipse.*``, ``path.*`` and ``speed.*`` values describe.
+    Return the tip trajectory the ``path.*``, ``ellipse.*`` and ``speed.*`` values describe.
 
     ``path.kind`` ellipse with ``speed.law`` constant is the
     :class:`~resonant_ctrl.trajectory.Ellipse` of :func:`ellipse_from` (the paper's run, bit
     for bit); every other choice a
     :class:`~resonant_ctrl.trajectory.path_trajectory.PathTrajectory` of the path (centred at
-    ``ellipse.center``, turned by ``ellipse.yaw`` about ``path.normal``; ellipse: about +z)
-    and the speed law (``ellipse.speed`` its speed or mean level), started at
-    ``ellipse.start_phase``.
+    ``path.center``, turned by ``path.yaw`` about ``path.normal``; ellipse: about +z)
+    and the speed law (``path.speed`` its speed or mean level), started at
+    ``path.start_phase``.
 
     Raises
     ------
@@ -87,14 +87,14 @@ def trajectory_from(values: Mapping[str, Any]) -> RunTrajectory:
         if kind == 'ellipse' and law == 'constant':
             return ellipse_from(values)
         place: dict[str, Any] = {
-            'center': tuple(values['ellipse.center']), 'rotation': values['ellipse.yaw'],
+            'center': tuple(values['path.center']), 'rotation': values['path.yaw'],
             'normal': (0.0, 0.0, 1.0) if kind == 'ellipse' else tuple(values['path.normal'])}
         cls, fields = PATH_BUILDERS[kind]
         path: Any = cls(**{field: values[name] for field, name in fields.items()}, **place)
-        speed = values['ellipse.speed']
+        speed = values['path.speed']
         speed_law: Any = (ConstantSpeed(v0=speed) if law == 'constant' else CosineSpeed(
             v0=speed, amplitude=values['speed.amplitude'], cycles=values['speed.harmonic']))
-        phase = values['ellipse.start_phase']
+        phase = values['path.start_phase']
         if isinstance(path, PlaneEllipse):
             start = float(getattr(path, '_ellipse').arc_length(phase % (2 * math.pi)))
         else:

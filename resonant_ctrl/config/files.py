@@ -6,8 +6,10 @@ A params file maps node sections to ``ros__parameters``. A section names one nod
 (``/**``). :func:`check_sections` checks that every section and key is known and every value
 valid against its :class:`~resonant_ctrl.params.ParamSpec`; :func:`parse_overrides` is the one
 reader of ``-p NODE:NAME:=VALUE``. Every problem raises :class:`ConfigError` with one message
-naming the file (or ``-p``), the section, the key, the value and what is allowed. The run as a
-whole is :mod:`resonant_ctrl.config.run`. No rclpy here.
+naming the file (or ``-p``), the section, the key, the value and what is allowed. A renamed
+parameter (:data:`~resonant_ctrl.params.DEPRECATED_NAMES`) is read under its new name, with a
+warning on stderr (:func:`rename_deprecated`). The run as a whole is
+:mod:`resonant_ctrl.config.run`. No rclpy here.
 """
 
 from __future__ import annotations
@@ -16,9 +18,11 @@ import difflib
 import os
 from pathlib import Path
 import re
+import sys
 from typing import Any, Sequence
 
-from resonant_ctrl.params import defaults, NODE_PARAMETERS, ParamSpec, spec_table
+from resonant_ctrl.params import (
+    defaults, DEPRECATED_NAMES, NODE_PARAMETERS, ParamSpec, spec_table)
 import yaml
 
 #: Parameters every rclpy node has besides its own.
@@ -144,7 +148,50 @@ def parse_params(text: str, source: str) -> dict[str, Any]:
         if not isinstance(section['ros__parameters'] or {}, dict):
             raise ConfigError(f'{source}: {node}: ros__parameters must be a mapping')
         _check_lists(section['ros__parameters'] or {}, source, str(node))
+        section['ros__parameters'] = rename_deprecated(section['ros__parameters'] or {},
+                                                       f'{source}: {node}')
     return data
+
+
+#: The renamed parameters already reported, by (source, old name): one warning each.
+_REPORTED: set[tuple[str, str]] = set()
+
+
+def deprecated_name(name: str, source: str) -> str:
+    """Return the current name of parameter ``name`` (warning once if it was renamed)."""
+    new = DEPRECATED_NAMES.get(name)
+    if new is None:
+        return name
+    if (source, name) not in _REPORTED:
+        _REPORTED.add((source, name))
+        print(f'warning: {source}: deprecated parameter {name}: read as {new}; rename it',
+              file=sys.stderr)
+    return new
+
+
+def rename_deprecated(tree: dict[str, Any], source: str) -> dict[str, Any]:
+    """
+    Return a ``ros__parameters`` tree with the renamed parameters under their new names.
+
+    The tree is returned as it is when it has none; else rebuilt, nested as a hand-written file.
+
+    Raises
+    ------
+    ConfigError
+        If both the old and the new name are set.
+
+    """
+    flat = flatten(tree)
+    if not any(name in DEPRECATED_NAMES for name in flat):
+        return tree
+    renamed: dict[str, Any] = {}
+    for name, value in flat.items():
+        new = DEPRECATED_NAMES.get(name)
+        if new is not None and new in flat:
+            raise ConfigError(f'{source}: {name} and {new} are both set; {name} is the old name '
+                              f'of {new}: keep only {new}')
+        _set_nested(renamed, deprecated_name(name, source), value)
+    return renamed
 
 
 def flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
@@ -306,7 +353,10 @@ def set_parameter(data: dict[str, Any], node: str, name: str, value: Any) -> Non
     tree = data.setdefault(node, {})
     if tree.get('ros__parameters') is None:
         tree['ros__parameters'] = {}
-    tree = tree['ros__parameters']
+    _set_nested(tree['ros__parameters'], name, value)
+
+
+def _set_nested(tree: dict[str, Any], name: str, value: Any) -> None:
     *groups, leaf = name.split('.')
     for group in groups:
         if not isinstance(tree.get(group), dict):
@@ -341,7 +391,7 @@ def parse_assignment(assignment: str) -> tuple[str, str, Any]:
     except yaml.YAMLError as error:
         raise ConfigError(f'-p {assignment}: the value is not valid YAML: '
                           f'{_yaml_problem(error)}') from None
-    return node.lstrip('/') or '/**', name, value
+    return node.lstrip('/') or '/**', deprecated_name(name, f'-p {assignment}'), value
 
 
 def parse_overrides(assignments: Sequence[str]) -> dict[str, dict[str, Any]]:

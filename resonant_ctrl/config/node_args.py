@@ -9,12 +9,15 @@ later. No rclpy here.
 
 from __future__ import annotations
 
+from pathlib import Path
+import tempfile
 from typing import Sequence
 
 from resonant_ctrl.config.files import (
     BUILTIN_PARAMETERS, check_sections, check_value, ConfigError, flatten, load_params_file,
-    node_sections, parse_assignment, unknown_parameter, WILDCARD_SECTIONS)
-from resonant_ctrl.params import ParamSpec, spec_table
+    load_yaml, node_sections, parse_assignment, unknown_parameter, WILDCARD_SECTIONS)
+from resonant_ctrl.params import DEPRECATED_NAMES, ParamSpec, spec_table
+import yaml
 
 #: ``--ros-args`` flags that take a value.
 _VALUE_FLAGS = frozenset({'-p', '--param', '-r', '--remap', '--params-file', '-e', '--enclave',
@@ -60,6 +63,45 @@ def parse_ros_arguments(argv: Sequence[str]) -> tuple[list[str], list[str], str 
             elif key == '__ns':
                 namespace = '/' + right.strip('/')
     return files, params, name, namespace
+
+
+def rename_deprecated_arguments(argv: Sequence[str]) -> list[str]:
+    """
+    Return a command line whose ``-p`` assignments and params files use the current names.
+
+    ``-p ellipse.speed:=0.3`` becomes ``-p path.speed:=0.3`` (:data:`~resonant_ctrl.params.
+    DEPRECATED_NAMES`, with the warning of :func:`~resonant_ctrl.config.files.deprecated_name`),
+    and a params file with an old name is replaced by a renamed copy (in a temporary folder),
+    so that rcl orders them as it would the new names. Call it once the arguments are checked
+    (:func:`check_node_arguments`): the files are readable.
+    """
+    items = list(argv)
+    inside = False
+    for index, item in enumerate(items):
+        flag = items[index - 1] if index > 0 else ''
+        if item in ('--ros-args', '--'):
+            inside = item == '--ros-args'
+        elif inside and flag in ('-p', '--param') and ':=' in item:
+            _, name, _ = parse_assignment(item)  # renamed
+            target = item.partition(':=')[0]
+            old = target.rpartition(':')[2]
+            if old != name:
+                items[index] = target[:len(target) - len(old)] + name + item[len(target):]
+        elif inside and flag == '--params-file':
+            items[index] = _renamed_file(item)
+    return items
+
+
+def _renamed_file(path: str) -> str:
+    """Return ``path``, or a copy under the current names if it uses a renamed parameter."""
+    raw = load_yaml(Path(path).read_text())
+    if not isinstance(raw, dict) or not any(
+            name in DEPRECATED_NAMES for section in raw.values() if isinstance(section, dict)
+            for name in flatten(section.get('ros__parameters') or {})):
+        return path
+    copy = Path(tempfile.mkdtemp(prefix='resonant_ctrl_renamed_')) / Path(path).name
+    copy.write_text(yaml.safe_dump(load_params_file(path), sort_keys=False))
+    return str(copy)
 
 
 def check_node_arguments(node: str, specs: Sequence[ParamSpec], argv: Sequence[str]) -> str:

@@ -7,7 +7,7 @@ The run configuration: one typed description of a whole run, read once and check
 (:mod:`resonant_ctrl.study`), the design CLI's defaults and the recording's metadata
 (:mod:`resonant_ctrl.config.record`). The quantities several nodes need
 (:data:`~resonant_ctrl.params.SHARED_PARAMETERS`: the mode, ``ts``, the tip frame, the
-tip path (``ellipse.*``, ``path.*``, ``speed.*``), the arm, the motor models) are declared
+tip path (``path.*``, ``ellipse.*``, ``speed.*``), the arm, the motor models) are declared
 once, under ``/**``: a configuration that would give two nodes different values is refused
 with a message naming both places.
 
@@ -534,8 +534,8 @@ def check_path(trajectory: RunTrajectory, arm: ArmGeometry, elbow: Elbow, step: 
 def describe_path(values: Mapping[str, Any]) -> str:
     """Return how messages name the tip path of parameter values and what sets it."""
     kind = values['path.kind']
-    names = ('ellipse.center', 'ellipse.yaw') + PATH_KIND_PARAMETERS[kind] + (
-        'ellipse.speed', 'ellipse.start_phase', 'speed.law')
+    names = ('path.center', 'path.yaw') + PATH_KIND_PARAMETERS[kind] + (
+        'path.speed', 'path.start_phase', 'speed.law')
     if values['speed.law'] != 'constant':
         names += ('speed.amplitude', 'speed.harmonic')
     return f'the path (path.kind {kind}: {", ".join(names)})'

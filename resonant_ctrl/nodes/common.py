@@ -24,6 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 from resonant_ctrl.bag import qos
 from resonant_ctrl.bag.qos import QosProfileData
 from resonant_ctrl.config import check_node_arguments
+from resonant_ctrl.config.node_args import rename_deprecated_arguments
 from resonant_ctrl.graph.transport import graph_transport
 from resonant_ctrl.monitoring import JOINT_NAMES as _JOINT_NAMES
 from resonant_ctrl.params import ParamSpec, spec_table
@@ -472,6 +473,7 @@ def run_nodes(entries: Sequence[NodeEntry], args: list[str] | None = None,
         for _, name, specs in entries:
             if name is not None and specs is not None:
                 check_node_arguments(name, specs, argv)
+        argv = rename_deprecated_arguments(argv)
         if exit_process:  # the nodes' own process, however started (ros2 run, launch, run)
             os.environ.update(graph_transport(os.environ))
         _Stop.requested = False

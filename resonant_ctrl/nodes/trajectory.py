@@ -3,7 +3,7 @@ The trajectory node: the tip path of the run (``path.kind``, ``speed.law``) as t
 
 Publishes ``/tip/reference`` (geometry_msgs/PointStamped, base frame) and the trajectory's
 fundamental ω0 = 2π/period on the latched ``/trajectory/omega0`` (std_msgs/Float64). The path
-is :func:`~resonant_ctrl.config.factories.trajectory_from` of the ``ellipse.*``, ``path.*`` and
+is :func:`~resonant_ctrl.config.factories.trajectory_from` of the ``path.*``, ``ellipse.*`` and
 ``speed.*`` parameters (the paper's ellipse by default).
 
 A run-time change of any of them (``ros2 param set /trajectory path.kind lemniscate``) is
@@ -113,7 +113,7 @@ class TrajectoryNode(ManagedNode):
     @staticmethod
     def _describe(trajectory: Trajectory, values: dict[str, Any]) -> str:
         return (f'path.kind {values["path.kind"]}, speed.law {values["speed.law"]}, v0 '
-                f'{values["ellipse.speed"]} m/s: period {trajectory.period:.6f} s, omega0 '
+                f'{values["path.speed"]} m/s: period {trajectory.period:.6f} s, omega0 '
                 f'{trajectory.omega0:.6f} rad/s')
 
     def check_change(self, values: dict[str, Any]) -> None:

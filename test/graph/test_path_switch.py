@@ -75,7 +75,7 @@ def test_a_run_time_switch_to_a_circle_is_smooth_and_reaches_the_circles_steady_
     reference, commands = series['/tip/reference'], series['/motor_commands']
     # No jump: each 1 ms step of the reference moves it at most what the blend's speed covers.
     points = np.asarray(reference.values['point'])
-    speed = circle.values('trajectory')['ellipse.speed']
+    speed = circle.values('trajectory')['path.speed']
     assert np.max(np.linalg.norm(np.diff(points, axis=0), axis=1)) <= 1.5 * speed * circle.ts
     # The voltage step at the switch (over the blend) against the target of 0.1 V.
     volts = np.asarray(commands.values['effort'])

@@ -85,11 +85,11 @@ def test_without_registration_the_package_is_not_found(tmp_path):
 def test_a_node_runs_from_lib_as_ros2_run_starts_it(prefix):
     # ros2run runs [path] + argv: the file itself, by its interpreter line.
     node = prefix / 'lib' / 'resonant_ctrl' / 'trajectory'
-    result = subprocess.run([str(node), '--ros-args', '-p', 'ellipse.speed:=-1.0'],
+    result = subprocess.run([str(node), '--ros-args', '-p', 'path.speed:=-1.0'],
                             env=_env(prefix), capture_output=True, text=True, timeout=60,
                             cwd='/')
     assert result.returncode == 2, result.stdout + result.stderr
-    assert 'ellipse.speed = -1.0 is invalid' in result.stdout + result.stderr
+    assert 'path.speed = -1.0 is invalid' in result.stdout + result.stderr
 
 
 def test_the_command_runs_from_lib(prefix):

@@ -155,3 +155,30 @@ def test_described_ranges_hold_only_accepted_values_and_exclude_an_exclusive_low
     # The node's own range refuses 0, naming the parameter and the value.
     assert not answer['zero']['ok']
     assert 'joint2.lambda' in answer['zero']['reason'] and '0.0' in answer['zero']['reason']
+
+
+def test_a_node_started_by_hand_takes_an_old_parameter_name_with_a_warning(tmp_path):
+    # ellipse.speed is path.speed's old name (DEPRECATED_NAMES): the check of the command line
+    # and the node both read it as path.speed.
+    domain = domain_id()
+    node = start_node('trajectory', '-p', 'ellipse.speed:=0.3', domain=domain)
+    try:
+        lines = wait_for_line(node, 'period ', timeout=60)
+    finally:
+        assert stop(node, signal.SIGINT, timeout=60) == 0
+    text = ''.join(lines)
+    assert 'deprecated parameter ellipse.speed: read as path.speed; rename it' in text
+    assert 'v0 0.3 m/s: period 3.229483 s' in text
+    # And in a params file after the shipped one (whose path.speed it overrides, as rcl orders
+    # files): read from a renamed copy.
+    old = tmp_path / 'old.yaml'
+    old.write_text('/**:\n  ros__parameters:\n    ellipse: {speed: 0.4}\n')
+    node = start_node('trajectory', '--params-file', str(old), domain=domain)
+    try:
+        lines = wait_for_line(node, 'period ', timeout=60)
+    finally:
+        assert stop(node, signal.SIGINT, timeout=60) == 0
+    text = ''.join(lines)
+    assert (f'params file {old}: /**: deprecated parameter ellipse.speed: read as '
+            'path.speed') in text
+    assert 'v0 0.4 m/s: period 2.422112 s' in text

@@ -140,7 +140,7 @@ def test_a_switch_after_the_start_blends_into_the_new_path_without_a_jump(node):
     assert np.all(np.diff(stamps) == step)  # one reference per step, none twice
     # No jump at the switch nor at the blend's end: each step moves the tip at most what the
     # paths' speed (with the blend's margin) covers in one step.
-    speed = load_run_config(CONFIG).values('trajectory')['ellipse.speed']
+    speed = load_run_config(CONFIG).values('trajectory')['path.speed']
     moves = np.linalg.norm(np.diff(points, axis=0), axis=1)
     assert moves.max() <= 1.5 * speed * step * 1e-9, moves.max()
     # After the blend the reference is the new path (entered at the blend's phase).

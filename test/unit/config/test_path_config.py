@@ -69,8 +69,8 @@ def test_each_kind_parses_checks_and_sets_the_period(kind, law):
 
 def test_the_path_is_placed_and_timed_by_the_ellipse_parameters():
     run = run_with(path__kind='circle', path__circle__radius=0.12, path__normal=[0.0, 1.0, 1.0],
-                   ellipse__center=[0.1, 0.45, 0.25], ellipse__yaw=0.3, ellipse__speed=0.15,
-                   ellipse__start_phase=math.pi, speed__law='cosine', speed__amplitude=-0.4,
+                   path__center=[0.1, 0.45, 0.25], path__yaw=0.3, path__speed=0.15,
+                   path__start_phase=math.pi, speed__law='cosine', speed__amplitude=-0.4,
                    speed__harmonic=3)
     trajectory = run.trajectory
     assert trajectory.path == Circle(radius=0.12, center=(0.1, 0.45, 0.25),
@@ -81,8 +81,8 @@ def test_the_path_is_placed_and_timed_by_the_ellipse_parameters():
     assert run.period == pytest.approx(2 * math.pi * 0.12 / (0.15 * math.sqrt(1 - 0.16)),
                                        rel=1e-14)
     # The ellipses keep the parametric angle; the cosine law's ellipse is the same curve.
-    ellipse = run_with(ellipse__start_phase=1.0, ellipse__yaw=0.4)
-    cosine = run_with(ellipse__start_phase=1.0, ellipse__yaw=0.4, speed__law='cosine')
+    ellipse = run_with(path__start_phase=1.0, path__yaw=0.4)
+    cosine = run_with(path__start_phase=1.0, path__yaw=0.4, speed__law='cosine')
     assert cosine.trajectory.state(0.0).position == pytest.approx(
         ellipse.trajectory.state(0.0).position, abs=1e-15)
 
@@ -135,13 +135,13 @@ def test_a_bad_value_is_named_with_what_is_allowed(values, message):
 
 @pytest.mark.parametrize('values, message', [
     ({'path.kind': 'circle', 'path.circle.radius': 0.7},
-     r'the path \(path.kind circle: ellipse.center, ellipse.yaw, path.circle.radius, '
-     r'path.normal, ellipse.speed, ellipse.start_phase, speed.law\) leaves the reach of the arm'),
+     r'the path \(path.kind circle: path.center, path.yaw, path.circle.radius, '
+     r'path.normal, path.speed, path.start_phase, speed.law\) leaves the reach of the arm'),
     ({'path.kind': 'lemniscate', 'path.lemniscate.half_length': 1.2, 'speed.law': 'cosine'},
      r'path.kind lemniscate: .*speed.amplitude, speed.harmonic\) leaves the reach'),
     # Tilted into the vertical plane through the base: the tip passes over the shoulder.
     ({'path.kind': 'rounded_rectangle', 'path.normal': [1.0, 0.0, 0.0],
-      'ellipse.center': [0.0, 0.0, 0.75], 'path.rounded_rectangle.length': 0.5},
+      'path.center': [0.0, 0.0, 0.75], 'path.rounded_rectangle.length': 0.5},
      r'path.kind rounded_rectangle'),
 ])
 def test_an_unreachable_path_is_refused_before_the_run(values, message):

@@ -42,16 +42,16 @@ def test_the_default_configuration_is_typed_and_shared_values_agree():
 
 
 def test_a_shared_quantity_given_to_one_node_is_refused_naming_both_places(tmp_path):
-    # The issue: -p trajectory:ellipse.speed:=0.3 ran a 3.23 s trajectory against a 4.84 s
+    # The issue: -p trajectory:path.speed:=0.3 ran a 3.23 s trajectory against a 4.84 s
     # simulator.
     with pytest.raises(ConfigError) as error:
-        load_run_config(CONFIG, {'trajectory': {'ellipse.speed': 0.3}})
+        load_run_config(CONFIG, {'trajectory': {'path.speed': 0.3}})
     message = str(error.value)
     # ik draws the reference ellipse (its markers), so it shares the ellipse too.
-    assert 'ellipse.speed is shared by trajectory, ik and motor_sim' in message
+    assert 'path.speed is shared by trajectory, ik and motor_sim' in message
     assert 'trajectory gets 0.3 from -p, section trajectory' in message
     assert f'ik gets 0.2 from params file {CONFIG}, section /**' in message
-    assert 'under /** (or -p ellipse.speed:=VALUE)' in message
+    assert 'under /** (or -p path.speed:=VALUE)' in message
     # The same in a file: both sections are named.
     path = write(tmp_path / 'two.yaml', 'ik:\n  ros__parameters:\n    arm: {forearm: 0.5}\n'
                  'motor_sim:\n  ros__parameters:\n    arm: {forearm: 0.45}\n')
@@ -68,12 +68,12 @@ def test_a_shared_quantity_given_to_one_node_is_refused_naming_both_places(tmp_p
 
 
 def test_a_shared_quantity_set_once_reaches_every_node_and_the_simulation():
-    run = load_run_config(CONFIG, {'/**': {'ellipse.speed': 0.3}})
-    assert run.parameters['trajectory']['ellipse.speed'] == 0.3
-    assert run.parameters['motor_sim']['ellipse.speed'] == 0.3
+    run = load_run_config(CONFIG, {'/**': {'path.speed': 0.3}})
+    assert run.parameters['trajectory']['path.speed'] == 0.3
+    assert run.parameters['motor_sim']['path.speed'] == 0.3
     assert run.period == pytest.approx(3.2294827, abs=1e-6)
     # The closed-loop simulation (the graph's oracle) runs the same period.
-    result, period = simulate_config(CONFIG, 1, overrides={'/**': {'ellipse.speed': 0.3}})
+    result, period = simulate_config(CONFIG, 1, overrides={'/**': {'path.speed': 0.3}})
     assert period == run.period and len(result.time) == run.steps(1)
 
 
@@ -121,7 +121,7 @@ def test_the_plan_writes_one_params_file_for_any_namespace(tmp_path):
     data = yaml.safe_load(plan.params_file.read_text())
     assert list(data) == ['/**'] + [f'/**/{node}' for node in ('mcap_logger',) + GRAPH_NODES]
     shared = data['/**']['ros__parameters']
-    assert shared['ts'] == 0.001 and shared['ellipse']['speed'] == 0.2
+    assert shared['ts'] == 0.001 and shared['path']['speed'] == 0.2
     for node in GRAPH_NODES:  # each node section holds only its own quantities
         own = data[f'/**/{node}']['ros__parameters']
         assert 'ts' not in own and 'ellipse' not in own and 'arm' not in own
@@ -164,7 +164,7 @@ def test_check_run_names_what_is_wrong():
     with pytest.raises(ConfigError, match=r'trajectory rate = 500.0 Hz must be 1 / ts = 1000 '
                                           'Hz'):
         check_run(run)
-    far = load_run_config(CONFIG, {'/**': {'ellipse.center': [0.0, 1.5, 0.2]}})
+    far = load_run_config(CONFIG, {'/**': {'path.center': [0.0, 1.5, 0.2]}})
     with pytest.raises(ConfigError, match='leaves the reach of the arm'):
         check_run(far)
 

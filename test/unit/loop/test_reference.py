@@ -76,7 +76,7 @@ def test_realtime_starts_on_the_grid_and_counts_time_from_the_start(config):
 
 def test_a_switch_before_the_start_replaces_the_path(config):
     scheduler = ReferenceScheduler(config.trajectory, 1000.0, LOOKAHEAD)
-    new = load_run_config(default_config(), {'/**': {'ellipse.speed': 0.05}}).trajectory
+    new = load_run_config(default_config(), {'/**': {'path.speed': 0.05}}).trajectory
     assert scheduler.switch_to(new) is None
     assert scheduler.trajectory is new and scheduler.path is new and scheduler.switches == 1
 
@@ -85,7 +85,7 @@ def test_a_switch_blends_from_the_next_unreleased_stamp(config):
     scheduler = ReferenceScheduler(config.trajectory, 1000.0, LOOKAHEAD)
     for k in range(100):
         before = scheduler.on_clock(k * MS)
-    new = load_run_config(default_config(), {'/**': {'ellipse.speed': 0.05}}).trajectory
+    new = load_run_config(default_config(), {'/**': {'path.speed': 0.05}}).trajectory
     at = scheduler.switch_to(new)
     assert at == (99 + LOOKAHEAD + 1) * MS
     assert isinstance(scheduler.trajectory, SwitchedTrajectory) and scheduler.path is new
