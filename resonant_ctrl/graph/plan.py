@@ -81,6 +81,9 @@ class GraphPlan:
     bag: Path | None
     #: Free space on the bag's file system at planning time [bytes] (0 without a bag).
     bag_free: int = 0
+    #: The loop nodes are started unconfigured and brought up through their lifecycle
+    #: services (:mod:`resonant_ctrl.graph.lifecycle`); False: they start as they are.
+    managed: bool = False
 
     def bag_warning(self) -> str:
         """Return a warning if the bag will likely not fit on its file system, else ''."""
@@ -265,4 +268,4 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
             members=tuple(composed)))
     return GraphPlan(nodes=nodes, params_file=params_file, parameters=data, config=run,
                      namespace=namespace, period=run.period, loops=loops, duration=duration,
-                     mode=run.mode, bag=bag, bag_free=free)
+                     mode=run.mode, bag=bag, bag_free=free, managed=True)

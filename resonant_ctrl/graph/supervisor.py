@@ -126,11 +126,11 @@ class Supervisor:
 
     def _start(self) -> None:
         width = max(len(n) for launch in self.plan.nodes for n in launch.node_names)
-        managed = self._unmanaged_start()
+        managed = self._unmanaged_start() if self.plan.managed else None
         for launch in self.plan.nodes:
             command = list(launch.command)
-            if any(n in ACTIVATION_ORDER for n in launch.node_names):  # see _bring_up
-                command += ['--params-file', str(managed)]
+            if managed and any(n in ACTIVATION_ORDER for n in launch.node_names):
+                command += ['--params-file', str(managed)]  # see _bring_up
             if _SETPRIV:
                 command = [_SETPRIV, '--pdeathsig', 'SIGTERM', '--'] + command
             process = subprocess.Popen(
@@ -328,7 +328,7 @@ class Supervisor:
         run's loop, which reports it.
         """
         managed = [n for n in ACTIVATION_ORDER if n in self.processes]
-        if not managed:
+        if not managed or not self.plan.managed:
             return True
         started = time.monotonic()
         env = next(launch.env for launch in self.plan.nodes
