@@ -110,7 +110,8 @@ def _graph(args: argparse.Namespace, record: bool, steps: int,
     name = 'lockstep_composed' if compose else 'lockstep'
     try:
         bag = work / 'bag' if record else None
-        graph = benchlib.run_graph('lockstep', args.loops, benchlib.domain(name), bag=bag,
+        # The same domain as the separate run: the two run one after the other.
+        graph = benchlib.run_graph('lockstep', args.loops, benchlib.domain('lockstep'), bag=bag,
                                    log_path=benchlib.LOGS / f'{name}.log', sample_interval=0.5,
                                    compose=compose)
         if graph['code'] != 0 or graph['rtf'] is None:

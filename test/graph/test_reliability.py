@@ -222,7 +222,7 @@ BAD_CONFIGS = {
     'missing file': (None, 'cannot read params file', 'No such file'),
     'not yaml': ('controller:\n  ros__parameters:\n    a: [1, 2.0\n', 'is not valid YAML',
                  'line 4'),
-    'mixed list': ('/**:\n  ros__parameters:\n    ellipse:\n      center: [0, 0.5, 0.2]\n',
+    'mixed list': ('/**:\n  ros__parameters:\n    path:\n      center: [0, 0.5, 0.2]\n',
                    'path.center = [0, 0.5, 0.2] mixes float and int', 'write 0.0'),
     'unknown key': (lambda d: _section('controller')(d)['joint2'].update(lamda=0.03),
                     "controller: unknown parameter 'joint2.lamda'",
@@ -234,7 +234,7 @@ BAD_CONFIGS = {
     'out of range': (lambda d: _section('controller')(d)['joint2'].update({'lambda': -1.0}),
                      'controller: joint2.lambda = -1.0 is invalid', '> 0 and <= 10 [s]'),
     'outside the reach': (
-        lambda d: _section('/**')(d)['ellipse'].update(center=[0.0, 0.9, 0.2]),
+        lambda d: _section('/**')(d)['path'].update(center=[0.0, 0.9, 0.2]),
         'leaves the reach of the arm', 'point (0.2, 0.9, 0.2) m is 0.927362 m from the '
         'shoulder (0, 0, 0.3); reach is 0 to 0.8 m'),
     'joint limit on the path': (
@@ -1145,7 +1145,7 @@ def test_launch_file_runs_the_graph_in_a_namespace():
     from resonant_ctrl.graph.plan import graph_remaps, normalize_namespace
     launch = (ROOT / 'launch' / 'tracking.launch.py').read_text()
     assert "DeclareLaunchArgument('namespace'" in launch
-    assert 'namespace=namespace)' in launch and 'namespace=plan.namespace' in launch
+    assert 'namespace=namespace,' in launch and 'namespace=plan.namespace' in launch
     assert 'remappings=graph_remaps(plan.namespace)' in launch
     function = next(n for n in ast.parse(launch).body if getattr(n, 'name', '') == '_namespace')
 
@@ -1353,3 +1353,14 @@ def test_killing_run_stops_every_node_and_closes_the_bag(sig, tmp_path):
     else:  # no chance to stop anything: each node got SIGTERM from the kernel (pdeathsig)
         assert code == -signal.SIGKILL
     assert not BagReader(bag).truncated
+
+
+def test_launch_file_composes_the_graph_as_run_does():
+    # launch_ros is not installed here: the source runs the plan's composed process as the
+    # container with its nodes as arguments, which keep their own names.
+    launch = (ROOT / 'launch' / 'tracking.launch.py').read_text()
+    assert "DeclareLaunchArgument('compose', default_value='false'" in launch
+    assert "compose=LaunchConfiguration('compose').perform(context)" in launch
+    assert "executable='container' if launch.members else launch.name" in launch
+    assert 'arguments=list(launch.members)' in launch
+    assert "**({} if launch.members else {'name': launch.name})" in launch
