@@ -23,12 +23,39 @@ from support.ros import domain_id, ros_env, start_node, stop, wait_for_line
 
 pytestmark = pytest.mark.graph
 
+#: What ``ros2 lifecycle get`` and ``set`` send, for the client scripts below (their ``node``).
+LIFECYCLE_CALLS = textwrap.dedent("""
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    def call(service_type, name, request):
+        client = node.create_client(service_type, name)
+        assert client.wait_for_service(timeout_sec=60.0), name
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=120.0)
+        assert future.done(), f'{name}: no answer'
+        return future.result()
+
+    def state(name='controller'):
+        return call(GetState, f'/{name}/get_state', GetState.Request()).current_state.label
+
+    def change(label):
+        request = ChangeState.Request()
+        request.transition.label = label
+        return call(ChangeState, '/controller/change_state', request).success
+""")
+
+
+def with_calls(script):
+    """Return a client script with :data:`LIFECYCLE_CALLS` where it says ``# LIFECYCLE_CALLS``."""
+    return script.replace('# LIFECYCLE_CALLS\n', LIFECYCLE_CALLS)
+
+
 #: A ``ros2 lifecycle`` client and a lockstep peer of the controller, in one process.
 DRIVE = textwrap.dedent("""
     import json, sys, time
     import rclpy
     from lifecycle_msgs.msg import TransitionEvent
-    from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
+    from lifecycle_msgs.srv import GetAvailableTransitions
     from rclpy.duration import Duration
     from resonant_ctrl.nodes.common import LATCHED_QOS, STREAM_QOS, DESIGNS_QOS
     from sensor_msgs.msg import JointState
@@ -47,28 +74,13 @@ DRIVE = textwrap.dedent("""
     omega0.publish(Float64(data=1.2970469))
     setpoints = node.create_publisher(JointState, '/joint_setpoints', STREAM_QOS)
     states = node.create_publisher(JointState, '/joint_states', STREAM_QOS)
+    # LIFECYCLE_CALLS
 
     def spin_until(condition, what, timeout=60.0):
         deadline = time.monotonic() + timeout
         while not condition():
             assert time.monotonic() < deadline, f'timed out waiting for {what}'
             rclpy.spin_once(node, timeout_sec=0.05)
-
-    def call(service_type, name, request):
-        client = node.create_client(service_type, name)
-        assert client.wait_for_service(timeout_sec=60.0), name
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=120.0)
-        assert future.done(), f'{name}: no answer'
-        return future.result()
-
-    def state():
-        return call(GetState, '/controller/get_state', GetState.Request()).current_state.label
-
-    def change(label):
-        request = ChangeState.Request()
-        request.transition.label = label
-        return call(ChangeState, '/controller/change_state', request).success
 
     def pair(stamp_ns):
         for publisher, q in ((setpoints, 0.01), (states, 0.0)):
@@ -120,8 +132,8 @@ def test_a_controller_is_driven_through_its_lifecycle_as_ros2_lifecycle_does():
     controller = start_node('controller', '-p', 'autostart:=false', domain=domain)
     try:
         wait_for_line(controller, 'autostart is false', timeout=60)
-        client = subprocess.run([sys.executable, '-c', DRIVE], capture_output=True, text=True,
-                                cwd=ROOT, env=ros_env(domain, tool=True), timeout=600)
+        client = subprocess.run([sys.executable, '-c', with_calls(DRIVE)], capture_output=True,
+                                text=True, cwd=ROOT, env=ros_env(domain, tool=True), timeout=600)
         assert client.returncode == 0, client.stderr[-3000:]
         out = json.loads(client.stdout.strip().splitlines()[-1])
         assert controller.poll() is None
@@ -167,26 +179,11 @@ def test_a_standalone_node_comes_up_active_and_a_bad_configuration_fails_its_sta
 BESIDE_A_RUN = textwrap.dedent("""
     import json
     import rclpy
-    from lifecycle_msgs.srv import ChangeState, GetState
 
     rclpy.init()
     node = rclpy.create_node('lifecycle_tool')
-
-    def call(service_type, name, request):
-        client = node.create_client(service_type, name)
-        assert client.wait_for_service(timeout_sec=60.0), name
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=120.0)
-        assert future.done(), f'{name}: no answer'
-        return future.result()
-
-    def change(label):
-        request = ChangeState.Request()
-        request.transition.label = label
-        return call(ChangeState, '/controller/change_state', request).success
-
-    out = {name: call(GetState, f'/{name}/get_state', GetState.Request()).current_state.label
-           for name in ('trajectory', 'ik', 'controller', 'motor_sim')}
+    # LIFECYCLE_CALLS
+    out = {name: state(name) for name in ('trajectory', 'ik', 'controller', 'motor_sim')}
     out['deactivate'] = change('deactivate')
     out['activate'] = change('activate')
     print(json.dumps(out))
@@ -211,8 +208,9 @@ def test_the_run_brings_the_graph_up_and_sees_a_transition_made_beside_it():
         # Configured and activated before the simulator published its first step.
         assert not any('graph ready' in line for line in lines)
         lines += wait_for_line(run, 'real-time factor', timeout=60)
-        tool = subprocess.run([sys.executable, '-c', BESIDE_A_RUN], capture_output=True,
-                              text=True, cwd=ROOT, env=ros_env(domain, tool=True), timeout=600)
+        tool = subprocess.run([sys.executable, '-c', with_calls(BESIDE_A_RUN)],
+                              capture_output=True, text=True, cwd=ROOT,
+                              env=ros_env(domain, tool=True), timeout=600)
         assert tool.returncode == 0, tool.stderr[-3000:]
         out = json.loads(tool.stdout.strip().splitlines()[-1])
         after = wait_for_line(run, '[run] controller is active (a lifecycle transition from '
