@@ -72,9 +72,8 @@ class LifecycleManager:
         from lifecycle_msgs.msg import TransitionEvent
         from lifecycle_msgs.srv import ChangeState, GetState
         self.names = list(names)
-        #: The last primary state each node reported, and ``(node, state)`` of the transitions
-        #: that this manager did not ask for (``ros2 lifecycle set`` beside the run).
-        self.states: dict[str, str] = dict.fromkeys(self.names, 'unknown')
+        #: ``(node, state)`` of the transitions that this manager did not ask for (``ros2
+        #: lifecycle set`` beside the run).
         self.events: queue.Queue = queue.Queue()
         self._expected: dict[str, str] = {}
         self._context = Context()
@@ -88,6 +87,7 @@ class LifecycleManager:
                 use_global_arguments=False)
         self._change: dict[str, Any] = {
             n: self.node.create_client(ChangeState, f'{n}/change_state') for n in self.names}
+        # Ready with its change_state: the services a manager needs (ros2 lifecycle's too).
         self._get: dict[str, Any] = {
             n: self.node.create_client(GetState, f'{n}/get_state') for n in self.names}
         for name in self.names:
@@ -111,7 +111,6 @@ class LifecycleManager:
         label = msg.goal_state.label
         if label not in PRIMARY_STATES:
             return
-        self.states[name] = label
         if self._expected.get(name) == label:
             del self._expected[name]  # the end of a transition this manager asked for
         else:
@@ -133,12 +132,6 @@ class LifecycleManager:
             if missing:
                 pause()
         return missing
-
-    def get_state(self, name: str, timeout: float = TRANSITION_TIMEOUT) -> str:
-        """Return the node's state label (``unconfigured``, ``active`` ...), '' without answer."""
-        from lifecycle_msgs.srv import GetState
-        response = self._call(self._get[name], GetState.Request(), timeout)
-        return '' if response is None else response.current_state.label
 
     def change_state(self, name: str, transition: str,
                      timeout: float = TRANSITION_TIMEOUT) -> bool:

@@ -126,7 +126,7 @@ class Supervisor:
 
     def _start(self) -> None:
         width = max(len(n) for launch in self.plan.nodes for n in launch.node_names)
-        managed = self._unmanaged_start() if self.plan.managed else None
+        managed = self._write_unconfigured_start() if self.plan.managed else None
         for launch in self.plan.nodes:
             command = list(launch.command)
             if managed and any(n in ACTIVATION_ORDER for n in launch.node_names):
@@ -144,7 +144,7 @@ class Supervisor:
             reader.start()
             self._readers.append(reader)
 
-    def _unmanaged_start(self) -> Path:
+    def _write_unconfigured_start(self) -> Path:
         """
         Write the params file that starts the managed nodes unconfigured (``autostart: false``).
 

@@ -8,6 +8,7 @@ import os
 import signal
 import sys
 import threading
+import time
 import traceback
 from typing import Any, Callable, Optional, Sequence
 
@@ -15,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -368,6 +370,25 @@ class LoopThread:
             self.thread.join(timeout)
 
 
+def wait_for_acknowledgements(publishers: Sequence[Any], timeout: float) -> Any:
+    """
+    Wait until every reliable subscriber has acknowledged what ``publishers`` published.
+
+    A reliable publisher re-sends what a subscriber missed only while it exists: a process that
+    exits at once takes its last messages with it. Best-effort publishers are skipped. Returns
+    the first publisher not acknowledged within ``timeout`` (for all of them together) [s], or
+    None.
+    """
+    deadline = time.monotonic() + timeout
+    for publisher in publishers:
+        if publisher.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+            continue
+        remaining = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(seconds=remaining)):
+            return publisher
+    return None
+
+
 def release(loop: LoopThread | None, *readers: TakenSubscription | None) -> None:
     """Stop a node's loop thread (if any), then destroy its readers: what destroy_node does."""
     if loop is not None:
@@ -442,7 +463,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
 
 
 def run_nodes(entries: Sequence[NodeEntry], args: list[str] | None = None,
-              exit_process: bool = True) -> int:
+              exit_process: bool = True,
+              before_destroy: Callable[[Sequence[Node]], None] | None = None) -> int:
     """
     Create the nodes, spin them on one executor until shutdown, and clean up; return the exit code.
 
@@ -465,7 +487,8 @@ def run_nodes(entries: Sequence[NodeEntry], args: list[str] | None = None,
     checked first (:func:`resonant_ctrl.config.check_node_arguments`). A bad configuration
     (that check, a params file rcl cannot parse, a ``ValueError`` or a parameter exception
     while building a node) is reported in one line with exit code 2, before anything runs.
-    The exit code is the first non-zero one of the nodes.
+    The exit code is the first non-zero one of the nodes. ``before_destroy(nodes)`` runs once
+    the spinning and every loop thread have stopped, before any node is destroyed.
     """
     argv = list(args if args is not None else sys.argv)
     name = None
@@ -526,6 +549,8 @@ def run_nodes(entries: Sequence[NodeEntry], args: list[str] | None = None,
             stop_loop = getattr(node, 'stop_loop', None)
             if stop_loop is not None:
                 stop_loop()
+        if before_destroy is not None and rclpy.ok():
+            before_destroy(nodes)
         for node in nodes:
             node.destroy_node()  # may set exit_code (the recorder closes its bag here)
             code = code or getattr(node, 'exit_code', 0)

@@ -24,15 +24,13 @@ import importlib
 import sys
 from typing import Any, Sequence
 
-from rclpy.duration import Duration
-from rclpy.qos import ReliabilityPolicy
-from resonant_ctrl.nodes.common import NodeEntry, run_nodes
+from resonant_ctrl.nodes.common import NodeEntry, run_nodes, wait_for_acknowledgements
 from resonant_ctrl.params import GRAPH_NODES, NODE_PARAMETERS
 
 #: Each node's module and class.
 NODE_CLASSES = {'trajectory': 'TrajectoryNode', 'ik': 'IkNode', 'controller': 'ControllerNode',
                 'motor_sim': 'MotorSimNode'}
-#: How long the nodes' publishers wait for the acknowledgements at the end [s].
+#: How long the nodes' publishers wait for the acknowledgements at the end, in all [s].
 ACK_TIMEOUT = 30.0
 
 
@@ -53,28 +51,22 @@ def node_entries(names: Sequence[str]) -> list[NodeEntry]:
     entries: list[NodeEntry] = []
     for name in names:
         module = importlib.import_module(f'resonant_ctrl.nodes.{name}')
-        entries.append((_acknowledging(getattr(module, NODE_CLASSES[name])), name,
-                        NODE_PARAMETERS[name]))
+        entries.append((getattr(module, NODE_CLASSES[name]), name, NODE_PARAMETERS[name]))
     return entries
 
 
-def _acknowledging(cls: Any) -> Any:
-    """Return a factory of ``cls`` whose node waits for its acknowledgements when destroyed."""
-    def factory() -> Any:
-        node = cls()
-        destroy = node.destroy_node
+def wait_for_the_recorder(nodes: Sequence[Any]) -> None:
+    """
+    Lockstep, run_nodes' last step: the recorder acknowledged what every node published.
 
-        def destroy_node() -> None:
-            # Lockstep (reliable streams) only: a realtime run does not wait in its processes
-            # either (run_nodes has stopped every loop thread before).
-            if node.lockstep and node.context.ok() and not getattr(node, 'exit_code', 0):
-                for publisher in list(node.publishers):
-                    if publisher.qos_profile.reliability == ReliabilityPolicy.RELIABLE:
-                        publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
-            destroy()
-        node.destroy_node = destroy_node
-        return node
-    return factory
+    As the simulator alone does in its own process, since their publishers leave with it; only
+    after a clean end (no exit code), and not in realtime, whose processes do not wait either.
+    """
+    if any(getattr(node, 'exit_code', 0) for node in nodes):
+        return
+    publishers = [p for node in nodes if getattr(node, 'lockstep', False)
+                  for p in node.publishers]
+    wait_for_acknowledgements(publishers, ACK_TIMEOUT)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -87,7 +79,7 @@ def main(args: list[str] | None = None) -> int:
     except ValueError as error:
         print(f'[ERROR] container: {error}', file=sys.stderr)
         return 2
-    return run_nodes(entries, [argv[0]] + argv[split:])
+    return run_nodes(entries, [argv[0]] + argv[split:], before_destroy=wait_for_the_recorder)
 
 
 if __name__ == '__main__':

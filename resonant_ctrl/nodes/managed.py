@@ -242,11 +242,8 @@ class ManagedNode(LifecycleNode):
     def _release(self) -> None:
         """Stop the loop, destroy the readers and every entity created since configure."""
         self.active = self.configured = False
-        self.stop_loop()
         self._held.clear()
-        for reader in self._readers:
-            reader.destroy()
-        self._readers.clear()
+        self._stop_and_drop_readers()
         for kind, entities in self._created.items():
             destroy = getattr(self, f'destroy_{kind}')
             for entity in entities:
@@ -256,8 +253,11 @@ class ManagedNode(LifecycleNode):
     def destroy_node(self) -> None:
         """Stop the loop thread and destroy the readers, then the node (no transition)."""
         self.active = False
+        self._stop_and_drop_readers()
+        super().destroy_node()
+
+    def _stop_and_drop_readers(self) -> None:
         self.stop_loop()
         for reader in self._readers:
             reader.destroy()
         self._readers.clear()
-        super().destroy_node()

@@ -43,7 +43,6 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.duration import Duration
 from rclpy.publisher import Publisher
 from resonant_ctrl.config import motor_bank, start_joint_positions
 from resonant_ctrl.loop.plant import FINISHED, LockstepPlant, STEPPED, WallClockPlant
@@ -51,7 +50,8 @@ from resonant_ctrl.monitoring import (
     command_problem, command_voltages, DropCounter, Freshness, StampGate)
 from resonant_ctrl.nodes.common import (
     diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer, JOINT_NAMES, request_stop, run_node,
-    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
+    set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown,
+    wait_for_acknowledgements)
 from resonant_ctrl.nodes.managed import ManagedNode
 from resonant_ctrl.params import MOTOR_SIM
 from resonant_ctrl.status import format_finished, format_progress
@@ -289,18 +289,14 @@ class MotorSimNode(ManagedNode):
         (3 s with Fast DDS's defaults): exiting at once takes the last states with it.
         Waits ``timeout`` at most.
         """
-        deadline = time.monotonic() + self.values['timeout']
         publishers = [self.state_publisher, self.clock_publisher]
         if self.load_publisher is not None:
             publishers.append(self.load_publisher)
-        for publisher in publishers:
-            remaining = max(0.0, deadline - time.monotonic())
-            if not publisher.wait_for_all_acked(Duration(seconds=remaining)):
-                self.get_logger().warning(
-                    f'not every subscriber of {publisher.topic_name} acknowledged its last '
-                    f'messages within timeout = {self.values["timeout"]:g} s: they may lack '
-                    'them')
-                return
+        late = wait_for_acknowledgements(publishers, self.values['timeout'])
+        if late is not None:
+            self.get_logger().warning(
+                f'not every subscriber of {late.topic_name} acknowledged its last messages '
+                f'within timeout = {self.values["timeout"]:g} s: they may lack them')
 
     # -- realtime -------------------------------------------------------------------------
 
