@@ -7,7 +7,7 @@ from setuptools import find_packages, setup
 
 PACKAGE = 'resonant_ctrl'
 
-NODES = ['trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger', 'container']
+NODES = ['trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger', 'container', 'live_view']
 
 setup(
     name=PACKAGE,
@@ -36,6 +36,8 @@ setup(
         'matplotlib',
         # The rigid-arm simulator (motor_sim dynamics: mujoco).
         'mujoco==4.1.0',
+        # The live view (live_view node, run --live): a Foxglove WebSocket server.
+        'foxglove-sdk==0.30.3',
     ],
     # `resonant-ctrl tune --scheduler ADDRESS` submits to a Dask cluster: optional, since the
     # local parallel sweep (the default) needs only the standard library. Install it with

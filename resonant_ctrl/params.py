@@ -665,17 +665,47 @@ MCAP_LOGGER = [
               read_only=True),
 ]
 
+#: The nodes of the tracking graph proper (the recorder and the live view aside).
+GRAPH_NODES = ('trajectory', 'ik', 'controller', 'motor_sim')
+#: The live view's display topics that go out at their full rate by default: what a user plots.
+LIVE_FULL_RATE_TOPICS = ['tip/error', 'motor_commands']
+
+LIVE_VIEW = [FRAME] + ARM + [JOINT_NAMES_PARAM] + [
+    ParamSpec('tip_frame', 'tip', 'name of the tip link in /tf_static (as ik names it in '
+              '/robot_description)', read_only=True),
+    ParamSpec('host', '127.0.0.1', 'address the Foxglove WebSocket server listens on '
+              '(0.0.0.0: every interface)', read_only=True),
+    ParamSpec('port', 8765, 'port of the Foxglove WebSocket server (ws://host:port); 0 = any '
+              'free port (logged)', low=0, high=65535, read_only=True),
+    ParamSpec('display_rate', 50.0, 'rate at which the 1 kHz streams and /tf go out: the '
+              'latest message of each at every tick (wall clock)', 'Hz', low=1.0, high=1000.0,
+              read_only=True),
+    StringListSpec('full_rate_topics', list(LIVE_FULL_RATE_TOPICS), 'streams served with '
+                   'every message (for plots) instead of at display_rate', read_only=True),
+    StringListSpec('parameter_nodes', list(GRAPH_NODES), 'nodes whose parameters the '
+                   "Parameters capability lists (in the view's namespace)", read_only=True),
+    ParamSpec('allow_parameters', False, 'let clients set parameters (forwarded to the '
+              "owning node's parameter service, with its validation); off: read only",
+              read_only=True),
+    ParamSpec('allow_remote_parameters', False, 'accept allow_parameters on a host reachable '
+              'beyond the loopback interface (anyone who reaches the port can then retune '
+              'the arm)', read_only=True),
+    ParamSpec('parameter_timeout', 5.0, "how long a parameter request waits for a node's "
+              'answer', 's', low=0.1, high=60.0, read_only=True),
+    ParamSpec('diagnostics_period', 1.0, 'period of the /diagnostics counts (clients, '
+              'messages sent per topic, parameters set and refused)', 's', low=0.01,
+              high=60.0, read_only=True),
+]
+
 NODE_PARAMETERS: dict[str, list[ParamSpec]] = {
     'trajectory': TRAJECTORY,
     'ik': IK,
     'controller': CONTROLLER,
     'motor_sim': MOTOR_SIM,
     'mcap_logger': MCAP_LOGGER,
+    'live_view': LIVE_VIEW,
 }
 
-
-#: The nodes of the tracking graph proper (the recorder aside).
-GRAPH_NODES = ('trajectory', 'ik', 'controller', 'motor_sim')
 
 #: The quantities several nodes need, declared once for the run (the ``/**`` section of a
 #: params file): the mode, the sample time, the tip frame, the tip path (``path.*``, ``ellipse.*``,

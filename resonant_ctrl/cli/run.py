@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 from resonant_ctrl.config import default_config, parse_overrides
 from resonant_ctrl.graph import plan_graph, Supervisor
-from resonant_ctrl.graph.plan import SKIPPABLE_NODES
+from resonant_ctrl.graph.plan import LIVE_PORT, SKIPPABLE_NODES
 from resonant_ctrl.graph.transport import describe_transport
 from resonant_ctrl.params import MODES
 
@@ -58,6 +58,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='run trajectory, ik, controller and motor_sim in one process, as '
                              'a component container (resonant_ctrl.nodes.container); the '
                              'recorder stays in its own (docs/performance.md)')
+    parser.add_argument('--live', type=int, nargs='?', const=LIVE_PORT, default=None,
+                        metavar='PORT',
+                        help='serve the run live to Foxglove (the live_view node: '
+                             f'ws://127.0.0.1:PORT, default {LIVE_PORT}; 0 = any free port); '
+                             'docs/visualisation.md')
+    parser.add_argument('--live-params', action='store_true',
+                        help="let the live view's clients set the nodes' parameters (off: "
+                             'read only; refused beyond the loopback unless '
+                             '-p live_view:allow_remote_parameters:=true)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID for the graph, 0..232 (default: inherit '
                              'ROS_DOMAIN_ID, else 0); discovery stays on this host unless '
@@ -95,12 +104,16 @@ def run(args: argparse.Namespace) -> int:
         print(f'resonant-ctrl run: error: --domain-id must be 0..232, got {args.domain_id}',
               file=sys.stderr)
         return 2
+    if args.live_params and args.live is None:
+        print('resonant-ctrl run: error: --live-params needs --live [PORT]', file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory(prefix='resonant_ctrl_') as work:
         try:
             plan = plan_graph(config, Path(work), args.mode, args.loops, args.bag,
                               args.domain_id, overrides=parse_overrides(args.param),
                               namespace=args.namespace, skip=tuple(args.skip),
-                              compose=args.compose)
+                              compose=args.compose, live=args.live,
+                              live_params=args.live_params)
         except ValueError as error:
             print(f'resonant-ctrl run: error: {error}', file=sys.stderr)
             return 2
@@ -110,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
               f'{describe_transport(plan.nodes[0].env)}'
               + (f', namespace {plan.namespace}' if plan.namespace != '/' else '')
               + (f', not starting {", ".join(args.skip)}' if args.skip else '')
-              + (f', recording to {args.bag}' if args.bag else ''))
+              + (f', recording to {args.bag}' if args.bag else '')
+              + (f', live view on port {args.live}' if args.live is not None else ''))
         warning = plan.bag_warning()
         if warning:
             print(f'[run] warning: {warning}')

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import os
 from pathlib import Path
 import shutil
+import socket
 import sys
 import tempfile
 from typing import Any
@@ -29,6 +30,10 @@ __all__ = ['check_bag_path', 'ConfigError', 'GraphPlan', 'graph_remaps', 'load_p
 #: Start order (GRAPH_NODES): the simulator starts last and is stopped first; the logger
 #: starts first and is stopped last.
 LOGGER = 'mcap_logger'
+#: The live view's node (``run --live``): a Foxglove WebSocket server beside the graph.
+LIVE_VIEW = 'live_view'
+#: The default port of the live view (Foxglove's).
+LIVE_PORT = 8765
 #: Nodes that follow the simulator's /clock in lockstep mode.
 SIM_TIME_NODES = ('trajectory', 'ik', 'controller')
 #: The nodes a run may leave to be started elsewhere (``skip``; another host, docs/network.md):
@@ -166,11 +171,36 @@ def check_bag_path(bag: Path) -> int:
     return free
 
 
+def check_live_port(host: str, port: int) -> None:
+    """
+    Refuse a live view port that is taken, before anything starts.
+
+    Raises
+    ------
+    ValueError
+        If ``port`` is not 0..65535 or cannot be bound on ``host``.
+
+    """
+    if not 0 <= port <= 65535:
+        raise ValueError(f'--live: port must be 0..65535 (0: any free one), got {port}')
+    if port == 0:
+        return
+    with socket.socket(socket.AF_INET6 if ':' in host else socket.AF_INET) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server does
+        try:
+            probe.bind((host, port))
+        except OSError as error:
+            raise ValueError(f'--live: cannot serve on {host}:{port}: {error.strerror or error} '
+                             '(another live view or foxglove_bridge? choose another port: '
+                             '--live PORT)') from None
+
+
 def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int = 5,
                bag: Path | None = None, domain_id: int | None = None,
                overrides: dict[str, dict[str, Any]] | None = None,
                namespace: str = '/', skip: tuple[str, ...] = (),
-               compose: bool = False) -> GraphPlan:
+               compose: bool = False, live: int | None = None,
+               live_params: bool = False) -> GraphPlan:
     """
     Build the launch plan of a run.
 
@@ -198,6 +228,11 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
     compose
         Run the graph's nodes (those not skipped) in one process, :data:`COMPOSED` (the
         recorder stays in its own).
+    live
+        Start the live view (:mod:`resonant_ctrl.nodes.live_view`) on this port (0: any free
+        one); None: no live view.
+    live_params
+        Let the live view's clients set parameters (``allow_parameters``).
 
     Returns
     -------
@@ -243,9 +278,15 @@ def plan_graph(config: Path, work_dir: Path, mode: str = 'lockstep', loops: int 
         choices[LOGGER] = {'bag_path': str(bag), 'use_sim_time': False,
                            'run_config': str(params_file)}
         names.insert(0, LOGGER)
+    if live is not None:
+        choices[LIVE_VIEW] = {'port': live, 'allow_parameters': live_params,
+                              'tip_frame': shape.values('ik')['tip_frame']}
+        names.append(LIVE_VIEW)
     run = RunConfig.from_layers(
         [given, Layer("the run's settings", overrides_document(choices))] + user[1:])
     check_run(run, duration)
+    if live is not None:
+        check_live_port(run.values(LIVE_VIEW)['host'], live)
     work_dir.mkdir(parents=True, exist_ok=True)
     data = run.document(names)
     params_file.write_text(yaml.safe_dump(data, sort_keys=False))

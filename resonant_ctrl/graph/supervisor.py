@@ -29,7 +29,7 @@ import time
 from typing import Any, IO
 
 from resonant_ctrl.graph.lifecycle import ACTIVATION_ORDER, LifecycleManager, SERVICE_TIMEOUT
-from resonant_ctrl.graph.plan import GraphPlan, LOGGER, NodeLaunch
+from resonant_ctrl.graph.plan import GraphPlan, LIVE_VIEW, LOGGER, NodeLaunch
 from resonant_ctrl.status import parse_status
 import yaml
 
@@ -197,7 +197,7 @@ class Supervisor:
         # The controller first: once the simulator has stopped, its watchdog would report
         # the joint states stale while it waits for its turn (see the module docstring).
         order = first + [n for n in ('controller', 'trajectory', 'ik', 'motor_sim')
-                         if n not in first] + [LOGGER]
+                         if n not in first] + [LIVE_VIEW, LOGGER]
         self._stop([n for n in order if n in self.processes])
 
     # -- output ---------------------------------------------------------------------------
@@ -254,7 +254,8 @@ class Supervisor:
     def _scheduled(self, name: str, what: str) -> None:
         """Print one line once every graph node has said what scheduling it got."""
         self.scheduling[name] = what
-        graph = [n for launch in self.plan.nodes for n in launch.node_names if n != LOGGER]
+        graph = [n for launch in self.plan.nodes for n in launch.node_names
+                 if n not in (LOGGER, LIVE_VIEW)]
         if self.plan.mode == 'realtime' and len(self.scheduling) == len(graph):
             self._print('[run] scheduling: ' + '; '.join(
                 f'{n} {self.scheduling[n]}' for n in graph if n in self.scheduling))

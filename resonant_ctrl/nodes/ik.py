@@ -39,6 +39,9 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
+from rcl_interfaces.msg import ParameterEvent
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import qos_profile_parameter_events
 from resonant_ctrl.config.factories import arm_from, trajectory_from
 from resonant_ctrl.kinematics.arm import UnreachableError
 from resonant_ctrl.kinematics.urdf import robot_description
@@ -49,13 +52,16 @@ from resonant_ctrl.nodes.common import (
     diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer, JOINT_NAMES, LATCHED_QOS, run_node,
     SAMPLED_QOS, stamp_to_ns, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.nodes.managed import ManagedNode
-from resonant_ctrl.params import IK
+from resonant_ctrl.params import IK, TIP_PATH
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
 #: Points of the reference path marker.
 ELLIPSE_POINTS = 240
+
+#: The parameters of the tip path, which the trajectory node may change at run time.
+PATH_PARAMETERS = frozenset(spec.name for spec in TIP_PATH)
 
 
 class IkNode(ManagedNode):
@@ -88,6 +94,8 @@ class IkNode(ManagedNode):
                                                            LATCHED_QOS)
         self._publish_description(self.values)
         self.trail: deque[tuple[float, float, float]] = deque(maxlen=1)
+        #: The trajectory node's path values that changed at run time (what the markers draw).
+        self.followed: dict[str, Any] = {}
         self._set_ellipse(self.values)
         #: Realtime: what the loop thread runs besides the references, (period [s], task).
         self.periodic: list[tuple[float, Any]] = []
@@ -95,6 +103,10 @@ class IkNode(ManagedNode):
         if self.values['marker_period'] > 0.0:
             self.marker_publisher = self.create_publisher(MarkerArray, 'markers', LATCHED_QOS)
             self._every(self.values['marker_period'], self._publish_markers)
+            # The reference is the trajectory node's: its accepted path changes redraw it.
+            self.trajectory_node = self.get_namespace().rstrip('/') + '/trajectory'
+            self.create_subscription(ParameterEvent, '/parameter_events',
+                                     self._on_parameter_event, qos_profile_parameter_events)
         qos = stream_qos(self.values['mode'])
         self.setpoint_publisher = self.create_publisher(JointState, 'joint_setpoints', qos)
         self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', qos)
@@ -176,13 +188,30 @@ class IkNode(ManagedNode):
         text = robot_description(arm_from(values), values['frame_id'], values['tip_frame'])
         self.description_publisher.publish(String(data=text))
 
+    def _on_parameter_event(self, event: ParameterEvent) -> None:
+        """Draw the trajectory node's path after it accepted a change (a run-time switch)."""
+        if event.node != self.trajectory_node:
+            return
+        changed = {p.name: parameter_value_to_python(p.value)
+                   for p in event.changed_parameters if p.name in PATH_PARAMETERS}
+        if not changed:
+            return
+        self.followed.update(changed)
+        try:
+            self._set_ellipse({**self.values, **self.followed})
+        except ValueError as error:  # the trajectory took it: only the drawing is lost
+            self.get_logger().warning(f'cannot draw the path of {event.node}: {error}')
+            return
+        self.get_logger().info(f'markers: the path of {event.node} ('
+                               + ', '.join(f'{k} = {v!r}' for k, v in changed.items()) + ')')
+
     def _set_ellipse(self, values: dict) -> None:
         path = trajectory_from(values)  # the tip path of path.kind
         times = [path.period * i / ELLIPSE_POINTS for i in range(ELLIPSE_POINTS + 1)]
-        self.reference_marker = self._line_strip('reference', 0, (0.1, 0.5, 1.0))
-        self.reference_marker.points = [
-            Point(x=float(x), y=float(y), z=float(z))
-            for x, y, z in path.sample(times).position]
+        reference = self._line_strip('reference', 0, (0.1, 0.5, 1.0))
+        reference.points = [Point(x=float(x), y=float(y), z=float(z))
+                            for x, y, z in path.sample(times).position]
+        self.reference_marker = reference  # whole: the realtime loop thread publishes it
         self.trail_marker = self._line_strip('tip_trail', 1, (1.0, 0.4, 0.1))
         rate = self.values['tip_actual_rate']
         length = max(2, int(math.ceil(path.period * rate)) + 1)

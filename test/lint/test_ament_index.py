@@ -19,7 +19,7 @@ from support import ROOT
 from support.ros import domain_id, ros_env
 
 EXECUTABLES = ('trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger', 'container',
-               'resonant-ctrl')
+               'live_view', 'resonant-ctrl')
 
 # ros2run.api.get_executable_paths and ros2launch.api.get_share_file_path_from_package, in the
 # environment of the command.

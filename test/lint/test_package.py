@@ -11,7 +11,7 @@ import pytest
 from support import ROOT
 
 EXECUTABLES = ('trajectory', 'ik', 'controller', 'motor_sim', 'mcap_logger', 'container',
-               'resonant-ctrl')
+               'live_view', 'resonant-ctrl')
 
 
 def test_package_xml_is_format_3_ament_python():
