@@ -5,6 +5,7 @@ Launch the tracking graph: trajectory, ik, controller, motor_sim and (with bag:=
     ros2 launch resonant_ctrl tracking.launch.py domain_id:=42
     ros2 launch resonant_ctrl tracking.launch.py namespace:=arm1 bag:=out/arm1
     ros2 launch resonant_ctrl tracking.launch.py compose:=true   # the four in one process
+    ros2 launch resonant_ctrl tracking.launch.py live:=8765      # the live view (Foxglove)
 
 The run's parameters are config/tracking.yaml (or config:=FILE) with the run's choices on top,
 computed by the same code as ``resonant-ctrl run`` (resonant_ctrl.graph.plan). The launch
@@ -50,6 +51,16 @@ def _domain_id(text):
     return domain
 
 
+def _live_port(text):
+    """Return the ``live`` argument as a port, or None (empty: no live view)."""
+    if not text.strip():
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f'live must be a port 0..65535 (or empty), got {text!r}') from None
+
+
 def _namespace(context):
     """Return the graph's namespace: a PushROSNamespace around this file, then ``namespace``."""
     pushed = context.launch_configurations.get('ros_namespace', '') or ''
@@ -68,7 +79,10 @@ def _graph(context, *args, **kwargs):
                       domain_id=_domain_id(LaunchConfiguration('domain_id').perform(context)),
                       namespace=namespace,
                       compose=LaunchConfiguration('compose').perform(context).lower() in (
-                          'true', '1', 'yes'))
+                          'true', '1', 'yes'),
+                      live=_live_port(LaunchConfiguration('live').perform(context)),
+                      live_params=LaunchConfiguration('live_params').perform(context).lower()
+                      in ('true', '1', 'yes'))
     # The plan's environment decides the domain and the discovery range, as for run. The
     # namespace is given whole (absolute), so that a PushROSNamespace is not applied twice.
     # A composed process (compose:=true) is the container with its nodes as arguments; its
@@ -112,6 +126,12 @@ def generate_launch_description():
         DeclareLaunchArgument('compose', default_value='false',
                               description='true: trajectory, ik, controller and motor_sim in '
                                           'one process (the container), as run --compose'),
+        DeclareLaunchArgument('live', default_value='',
+                              description='serve the run live to Foxglove on this port (the '
+                                          'live_view node, as run --live); empty: none'),
+        DeclareLaunchArgument('live_params', default_value='false',
+                              description="true: the live view's clients may set parameters "
+                                          '(as run --live-params)'),
         DeclareLaunchArgument('namespace', default_value='',
                               description='ROS namespace of the graph, e.g. arm1 (added to a '
                                           'PushROSNamespace around this file); /clock and '

@@ -25,6 +25,7 @@ import warnings
 from resonant_ctrl.bag.qos import (
     DURABILITY, HISTORY, QosProfileData, RELIABILITY, replay_offer)
 from resonant_ctrl.bag.reader import BagReader, BagReadError
+from resonant_ctrl.graph.plan import LIVE_PORT
 
 #: Default publisher history depth when the bag does not know the recorded one.
 DEFAULT_DEPTH = 1000
@@ -104,6 +105,12 @@ def _configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--queue-depth', type=int, default=DEFAULT_DEPTH, metavar='N',
                         help='publisher history depth where the bag does not record one '
                         f'(default {DEFAULT_DEPTH})')
+    parser.add_argument('--live', type=int, nargs='?', const=LIVE_PORT, default=None,
+                        metavar='PORT',
+                        help='serve the replay live to Foxglove: the live_view node in the '
+                             "bag's namespace, with its arm (ws://127.0.0.1:PORT, default "
+                             f'{LIVE_PORT}; 0 = any free port); the clients\' time follows '
+                             'the recorded stamps (docs/visualisation.md)')
     parser.add_argument('--quiet', action='store_true', help='print only errors')
     parser.set_defaults(handler=run)
 
@@ -258,6 +265,86 @@ def run(args: argparse.Namespace) -> int:
         return _error(f'--queue-depth must be >= 1, got {args.queue_depth}')
     if not names:
         return _error(f'nothing to replay from {args.bag}')
+    live = None
+    if args.live is not None:
+        try:
+            live = _start_live_view(reader, args.live)
+        except (ValueError, RuntimeError) as err:
+            return _error(str(err))
+    try:
+        return _replay(reader, names, args)
+    finally:
+        if live is not None:
+            _stop_live_view(live)
+
+
+def _start_live_view(reader: BagReader, port: int) -> Any:
+    """
+    Start the live view of a replay: in the bag's namespace, with the recorded arm.
+
+    Returns the process once it serves (its lines go on to stderr).
+
+    Raises
+    ------
+    ValueError
+        If the port is taken.
+    RuntimeError
+        If the live view does not start.
+
+    """
+    import subprocess
+    import tempfile
+    import threading
+    from resonant_ctrl.config.record import recorded_run_config, RUN_CONFIG_RECORD
+    from resonant_ctrl.graph.plan import check_live_port, graph_remaps
+    from resonant_ctrl.params import LIVE_VIEW
+    import yaml
+
+    check_live_port('127.0.0.1', port)
+    record = reader.metadata_records().get(RUN_CONFIG_RECORD, {})
+    config = recorded_run_config(record) if record else None
+    namespace = record.get('namespace', '/') or '/'
+    values: dict[str, Any] = {'port': port}
+    if config is not None:  # the arm the recording was made with
+        ik = config.values('ik')
+        values.update({spec.name: ik[spec.name] for spec in LIVE_VIEW if spec.name in ik})
+    params = Path(tempfile.mkdtemp(prefix='resonant_ctrl_live_')) / 'live_view.yaml'
+    params.write_text(yaml.safe_dump({'/**/live_view': {'ros__parameters': values}}))
+    command = [sys.executable, '-m', 'resonant_ctrl.nodes.live_view', '--ros-args',
+               '-r', f'__ns:={namespace}', '--params-file', str(params)]
+    for topic, target in graph_remaps(namespace):
+        command[4:4] = ['-r', f'{topic}:={target}']
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               stdin=subprocess.DEVNULL, text=True, bufsize=1)
+    assert process.stdout is not None
+    for line in process.stdout:
+        print(f'[live_view] {line.rstrip()}', file=sys.stderr)
+        if 'serving ws://' in line:
+            break
+    else:
+        process.wait()
+        raise RuntimeError(f'the live view did not start (exit {process.returncode})')
+
+    def echo() -> None:
+        for line in process.stdout:
+            print(f'[live_view] {line.rstrip()}', file=sys.stderr)
+    threading.Thread(target=echo, daemon=True).start()
+    return process
+
+
+def _stop_live_view(process: Any) -> None:
+    import signal
+    import subprocess
+    process.send_signal(signal.SIGINT)
+    try:
+        process.wait(10.0)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+def _replay(reader: BagReader, names: list[str], args: argparse.Namespace) -> int:
+    """Replay ``names`` of ``reader`` as ``args`` say; return the exit status."""
     try:
         player = _Player({name: reader.topics[name] for name in names}, args)
     except LookupError as err:

@@ -116,10 +116,11 @@ def test_a_lemniscate_run_equals_the_closed_loop_oracle(tmp_path):
 
 
 def test_two_lockstep_runs_are_identical_separate_or_composed(tmp_path):
-    """Deterministic, and the same whether the nodes run in their processes or in one."""
+    """Deterministic, the same whether the nodes run in their processes or in one, live or not."""
     tables = []
     data = []
-    for name, layout in (('separate', ()), ('composed', ('--compose',))):
+    for name, layout in (('separate', ()), ('composed', ('--compose',)),
+                         ('live', ('--live', 0))):
         bag = tmp_path / name
         result = resonant_ctrl('run', '--loops', 1, '--bag', bag, '--no-analysis', *layout)
         # The supervisor read each node's lines out of the composed process.
@@ -130,9 +131,9 @@ def test_two_lockstep_runs_are_identical_separate_or_composed(tmp_path):
         series = BagReader(bag).series(['/motor_commands', '/joint_states'])
         data.append((series['/motor_commands'].values['effort'],
                      series['/joint_states'].values['position']))
-    assert tables[0] == tables[1]
-    for a, b in zip(*data):
-        assert np.array_equal(a, b)
+    assert tables[0] == tables[1] == tables[2]
+    for a, b, c in zip(*data):
+        assert np.array_equal(a, b) and np.array_equal(a, c)
 
 
 def test_run_prints_progress_and_table(tmp_path):

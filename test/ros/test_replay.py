@@ -8,6 +8,7 @@ republishes it while a listener process records the raw bytes and source timesta
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 import subprocess
 
@@ -172,3 +173,33 @@ def test_replay_is_a_subcommand_and_a_module():
     result = subprocess.run(python('-m', 'resonant_ctrl.cli.replay', '--help'),
                             capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert result.returncode == 0 and '--clock' in result.stdout
+
+
+def test_replay_live_serves_the_recording_to_a_foxglove_client(tmp_path):
+    """``replay --live``: the bag's streams and /tf, the clients' time on the recorded stamps."""
+    from support.foxglove import FoxgloveClient
+
+    bag = tmp_path / 'recorded'
+    write_bag(bag)
+    with ros_domain() as domain, processes() as procs:
+        player = Process(python('-m', 'resonant_ctrl.cli.replay', str(bag), '--live', '0',
+                                '--loop', '--delay', '0'), domain, tmp_path, 'replay')
+        procs.append(player)
+        assert player.wait_for('serving ws://', 120), player.output()
+        port = int(re.search(r'ws://127\.0\.0\.1:(\d+)', player.output())[1])
+        with FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=60) as client:
+            client.wait_for(lambda: {'/joint_states', '/tf'} <= set(client.channels), 60,
+                            'advertisements')
+            client.subscribe(['/joint_states', '/tf', '/trajectory/omega0'])
+            client.wait_for(lambda: len(client.messages.get('/tf', [])) >= 10
+                            and len(client.times) >= 10
+                            and '/trajectory/omega0' in client.messages, 120,
+                            'transforms, times and the latched omega0')
+            recorded = {k * 1_000_000 for k in range(PER_TOPIC)}
+            # The clients' clock is the recording's (the states' stamps), not the wall clock.
+            assert set(client.times) <= recorded
+            for _, message in client.decoded('/tf'):
+                assert message.transforms[0].header.stamp.nanosec in recorded
+            assert client.decoded('/trajectory/omega0')[-1][1].data == OMEGA0
+        assert player.stop() == 0, player.output()
+    assert 'live_view' in player.output()
