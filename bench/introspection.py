@@ -46,6 +46,12 @@ GAP_TARGET_S = 0.005
 #: Every service call must answer within this [s].
 ANSWER_TARGET_S = 1.0
 
+#: The live view's port in the ``live`` variant.
+LIVE_PORT = 18765
+#: The live view's CPU budget with one client [cores] (issue 20).
+LIVE_CPU_TARGET = 0.15
+_LIVE_CPU = re.compile(r'CPU while a client was subscribed: ([0-9.]+) cores over ([0-9.]+) s')
+
 #: The environment of the tools' processes (``--tools-env``): what a user's shell would set.
 TOOLS_ENV: dict[str, str] = {}
 
@@ -94,6 +100,8 @@ VARIANTS: dict[str, tuple[str, dict[str, str], list[str]]] = {
     'recorder-normal': ("the recorder's middleware threads on normal scheduling "
                         '(middleware_priority 0), as before', {},
                         ['-p', 'mcap_logger:middleware_priority:=0']),
+    'live': ('the live view (run --live) with a Foxglove client (the foxglove probe) '
+             'subscribed to every channel it offers', {}, ['--live', str(LIVE_PORT)]),
 }
 
 _GAP = re.compile(r'max_command_gap=([0-9.]+) ms')
@@ -140,8 +148,9 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
         log.write(line)
         log.flush()
         if not probes and 'the loop is closed' in line:
-            for kind in tools:
-                args = {'params': ['--period', '2.0'], 'churn': ['--period', '1.0']}.get(kind, [])
+            for kind in tools + (['foxglove'] if variant == 'live' else []):
+                args = {'params': ['--period', '2.0'], 'churn': ['--period', '1.0'],
+                        'foxglove': ['--port', str(LIVE_PORT)]}.get(kind, [])
                 probes[kind] = _probe(kind, work / f'{name}_{kind}.json', domain,
                                       work / f'{name}_{kind}.log', args)
         if not stopped and 'motor_sim' in line and '] finished:' in line:
@@ -175,6 +184,7 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
     answers = [t for kind, ts in times.items() if kind != 'wait' for t in ts]
     waits = times.get('wait', [])
     unanswered = sum((params.get('unanswered') or {}).values()) if params else None
+    live_cpu = _LIVE_CPU.search(text)
     return {
         'variant': variant, 'index': index, 'exit_code': code, 'wall_s': wall,
         'passed_check': code == 0 and 'realtime tracking within its model' in text,
@@ -192,6 +202,8 @@ def one_run(variant: str, loops: int, tools: list[str], domain: int, work: Path,
         'recorder_lost': int(lost.group(1)) if lost else None,
         'recorder_killed': 'mcap_logger was killed' in text,
         'probe_failures': params.get('failures', []),
+        'live_cpu_cores': float(live_cpu.group(1)) if live_cpu else None,
+        'live_received': (results.get('foxglove') or {}).get('received'),
         'run_tail': lines[-3:],
     }
 
@@ -210,7 +222,17 @@ def summarise(runs: list[dict[str, Any]], variant: str) -> list[dict[str, Any]]:
     lost = [r['recorder_lost'] for r in mine if r.get('recorder_lost') is not None]
     unanswered = sum(r['service_unanswered'] or 0 for r in mine)
     prefix = f'{variant}: ' if variant != 'default' else ''
-    return [
+    live = []
+    if variant == 'live':
+        cores = [r['live_cpu_cores'] for r in mine if r.get('live_cpu_cores') is not None]
+        received = [r['live_received'] for r in mine if r.get('live_received') is not None]
+        live = [figure('live: CPU of the live view with one client, worst run',
+                       max(cores) if cores else None, 'cores', target=LIVE_CPU_TARGET,
+                       note='its process time while a client was subscribed'),
+                figure('live: messages the client received, fewest in a run',
+                       min(received) if received else None, 'messages',
+                       note='every channel subscribed')]
+    return live + [
         figure(f'{prefix}runs failing their check or a loop >= 2 above the paper',
                len(mine) - passed, 'runs', target=0, note=f'of {len(mine)} runs'),
         figure(f'{prefix}loop >= 2 max tip error, worst run', max(loop2) if loop2 else None,

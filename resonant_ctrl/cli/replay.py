@@ -109,7 +109,7 @@ def _configure(parser: argparse.ArgumentParser) -> None:
                         metavar='PORT',
                         help='serve the replay live to Foxglove: the live_view node in the '
                              "bag's namespace, with its arm (ws://127.0.0.1:PORT, default "
-                             f'{LIVE_PORT}; 0 = any free port); the clients\' time follows '
+                             f"{LIVE_PORT}; 0 = any free port); the clients' time follows "
                              'the recorded stamps (docs/visualisation.md)')
     parser.add_argument('--quiet', action='store_true', help='print only errors')
     parser.set_defaults(handler=run)

@@ -162,8 +162,10 @@ class LiveServer:
 
     Parameters
     ----------
-    host, port
-        Where to listen (port 0: any free port; :attr:`port` says which).
+    host
+        The address to listen on.
+    port
+        The port (0: any free port; :attr:`port` says which).
     name
         The server's name in its ``serverInfo``.
     parameters
@@ -210,7 +212,7 @@ class LiveServer:
 
     @property
     def port(self) -> int:
-        """The port the server listens on."""
+        """Return the port the server listens on."""
         return int(self.server.port)
 
     def add_topic(self, topic: str, type_name: str, definition: str,

@@ -186,6 +186,10 @@ class LiveViewNode(Node):
         self.server.publish(self.tf_static_topic, tf_message_cdr(
             0, static_transforms(self.arm, values['tip_frame'])), time.time_ns())
         self.bad_states = 0
+        #: The process's CPU time [s] and the wall time, at the last diagnostics, and summed
+        #: over the periods in which some client was subscribed (the budget, measured).
+        self.cpu_mark = (time.process_time(), time.monotonic(), 0)
+        self.serving_cpu = self.serving_wall = 0.0
         self.create_timer(1.0 / values['display_rate'], until_shutdown(self, self._tick))
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
@@ -229,7 +233,15 @@ class LiveViewNode(Node):
 
     def _publish_diagnostics(self) -> None:
         counts = self.server.counts
+        cpu, wall, sent = time.process_time(), time.monotonic(), sum(counts.sent.values())
+        last_cpu, last_wall, last_sent = self.cpu_mark
+        self.cpu_mark = (cpu, wall, sent)
+        cores = (cpu - last_cpu) / max(wall - last_wall, 1e-9)
+        if sent - last_sent > 0:
+            self.serving_cpu += cpu - last_cpu
+            self.serving_wall += wall - last_wall
         values: dict[str, Any] = {f'sent {topic}': n for topic, n in counts.sent.items()}
+        values['cpu cores'] = cores
         values.update({'parameters set': counts.parameters_set,
                        'parameters refused': counts.parameters_refused,
                        'joint states without joints 1-3': self.bad_states})
@@ -238,9 +250,13 @@ class LiveViewNode(Node):
             f'serving port {self.server.port}', values))
 
     def destroy_node(self) -> None:
-        """Stop the server, then the subscriptions."""
+        """Say what serving cost, stop the server, then the subscriptions."""
         server = getattr(self, 'server', None)
         if server is not None:
+            self.get_logger().info(
+                f'served {sum(server.counts.sent.values())} messages; CPU while a client was '
+                f'subscribed: {self.serving_cpu / max(self.serving_wall, 1e-9):.3f} cores over '
+                f'{self.serving_wall:.1f} s')
             server.stop()
         helper = getattr(self, 'helper', None)
         if helper is not None:

@@ -8,8 +8,8 @@ republishes it while a listener process records the raw bytes and source timesta
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
+import re
 import subprocess
 
 import pytest

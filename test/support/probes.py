@@ -7,6 +7,7 @@ What a ROS user attaches to a running graph, as separate processes at normal pri
     python test/support/probes.py params --node /controller --out params.json
     python test/support/probes.py churn --period 1.0 --out churn.json
     python test/support/probes.py echo --topic /diagnostics --out echo.json
+    python test/support/probes.py foxglove --port 8765 --out foxglove.json
 
 ``hz`` is ``ros2 topic hz``: a subscription with the QoS the tool chooses for the publishers it
 finds (best effort when any of them is, as ``qos_profile_sensor_data``), every message
@@ -16,7 +17,8 @@ is a new participant (as the command line without its daemon), which waits for t
 services, then calls each once and times the answer; the set writes the value it has just
 read, so the run is not re-tuned. A call still open when the probe is stopped is not counted.
 ``churn`` is a participant that joins and leaves every period, with a node, a subscription of
-the topic and a parameter client. ``echo`` is ``ros2 topic echo /diagnostics``. Each probe runs
+the topic and a parameter client. ``echo`` is ``ros2 topic echo /diagnostics``. ``foxglove`` is the Foxglove app on the live view
+(``run --live PORT``): a protocol client subscribed to every channel it offers. Each probe runs
 until SIGINT or SIGTERM, then writes its figures as JSON to ``--out`` and prints ``PROBE
 DONE``. It prints ``PROBE READY`` once it runs (``hz``, ``echo``: once a publisher is matched).
 """
@@ -249,6 +251,36 @@ def _churn(args: argparse.Namespace) -> int:
     return 0
 
 
+def _foxglove(args: argparse.Namespace) -> int:
+    """A Foxglove client of the live view, subscribed to every channel, counting messages."""
+    import time
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from support.foxglove import FoxgloveClient
+    _install_signals()
+    deadline = time.monotonic() + args.timeout
+    client = None
+    while client is None and not _Stop.requested:
+        try:
+            client = FoxgloveClient(f'ws://127.0.0.1:{args.port}', timeout=5.0)
+        except OSError:
+            if time.monotonic() > deadline:
+                _write(args.out, {'connected': False, 'received': 0})
+                return 1
+            time.sleep(0.2)
+    if client is None:
+        _write(args.out, {'connected': False, 'received': 0})
+        return 0
+    with client:
+        client.wait_for(lambda: '/tf' in client.channels, args.timeout, 'advertisements')
+        client.subscribe(sorted(client.channels))
+        print('PROBE READY', flush=True)
+        client.wait_for(lambda: _Stop.requested, 1e9, 'the stop')
+        counts = {topic: len(messages) for topic, messages in client.messages.items()}
+    _write(args.out, {'connected': True, 'received': sum(counts.values()), 'topics': counts,
+                      'times': len(client.times)})
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one probe until SIGINT or SIGTERM."""
     parser = argparse.ArgumentParser(prog='probes.py')
@@ -274,10 +306,16 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_argument('--node', default='/controller')
     sub.add_argument('--period', type=float, default=1.0)
     sub.add_argument('--out', required=True)
+    sub = commands.add_parser('foxglove')
+    sub.add_argument('--port', type=int, default=8765)
+    sub.add_argument('--timeout', type=float, default=60.0,
+                     help='how long to wait for the server [s]')
+    sub.add_argument('--out', required=True)
     args = parser.parse_args(argv)
     if args.command in ('hz', 'echo'):
         _install_signals()
-    return {'hz': _hz, 'echo': _echo, 'params': _params, 'churn': _churn}[args.command](args)
+    return {'hz': _hz, 'echo': _echo, 'params': _params, 'churn': _churn,
+            'foxglove': _foxglove}[args.command](args)
 
 
 if __name__ == '__main__':

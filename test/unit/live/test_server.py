@@ -130,8 +130,8 @@ def test_exposure_beyond_the_loopback_needs_consent():
 
 
 def test_names_values_and_stamps():
-    assert split_parameter_name('/arm1/controller.joint1.lambda') == ('/arm1/controller',
-                                                                     'joint1.lambda')
+    node, name = split_parameter_name('/arm1/controller.joint1.lambda')
+    assert (node, name) == ('/arm1/controller', 'joint1.lambda')
     for bad in ('controller.x', '/controller', '/.x'):
         with pytest.raises(ValueError, match='is not /NODE.PARAMETER'):
             split_parameter_name(bad)
