@@ -325,10 +325,10 @@ def _start_live_view(reader: BagReader, port: int) -> Any:
         process.wait()
         raise RuntimeError(f'the live view did not start (exit {process.returncode})')
 
-    def echo() -> None:
-        for line in process.stdout:
+    def echo(stream: Any) -> None:
+        for line in stream:
             print(f'[live_view] {line.rstrip()}', file=sys.stderr)
-    threading.Thread(target=echo, daemon=True).start()
+    threading.Thread(target=echo, args=(process.stdout,), daemon=True).start()
     return process
 
 

@@ -168,7 +168,7 @@ class LiveServer:
         The port (0: any free port; :attr:`port` says which).
     name
         The server's name in its ``serverInfo``.
-    parameters
+    backend
         Where the parameters live; None: no Parameters capability.
     allow_set
         Whether a client may change parameters (:func:`check_exposure` first).
@@ -183,7 +183,7 @@ class LiveServer:
     """
 
     def __init__(self, host: str, port: int, name: str,
-                 parameters: ParameterBackend | None = None, allow_set: bool = False,
+                 backend: ParameterBackend | None = None, allow_set: bool = False,
                  report: Callable[[str], None] = lambda line: None) -> None:
         """Start listening."""
         import foxglove
@@ -191,7 +191,7 @@ class LiveServer:
 
         _quiet_sdk_logging()
         self._foxglove = foxglove
-        self.parameters = parameters
+        self.parameters = backend
         self.allow_set = allow_set
         self.report = report
         self.counts = ServerCounts()
@@ -199,13 +199,14 @@ class LiveServer:
         self._latched: dict[str, tuple[bytes, int]] = {}
         self._lock = threading.Lock()
         capabilities = [Capability.Time]
-        if parameters is not None:
+        if backend is not None:
             capabilities.append(Capability.Parameters)
         self.context = foxglove.Context()
         try:
             self.server = foxglove.start_server(
                 name=name, host=host, port=port, capabilities=capabilities,
-                server_listener=_Listener(self), supported_encodings=['cdr'],
+                server_listener=_Listener(self),  # type: ignore[arg-type]  # a Protocol
+                supported_encodings=['cdr'],
                 context=self.context)
         except Exception as error:  # noqa: B902 - the SDK raises its own error types
             raise RuntimeError(f'cannot serve on {host}:{port}: {error}') from None

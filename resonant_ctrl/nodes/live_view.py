@@ -166,7 +166,7 @@ class LiveViewNode(Node):
             self.server = LiveServer(values['host'], values['port'],
                                      f'resonant_ctrl {self.get_fully_qualified_name()}',
                                      self.parameters, values['allow_parameters'],
-                                     self.get_logger().warning)
+                                     self._warn)
         except RuntimeError as error:
             raise ValueError(f'live_view: {error}') from None
         full_rate = {self.resolve_topic_name(t) for t in values['full_rate_topics']}
@@ -200,6 +200,9 @@ class LiveViewNode(Node):
             f'{len(self.streams) + 2} topics, parameters of '
             f'{", ".join(values["parameter_nodes"]) or "no node"} '
             f'{"settable" if values["allow_parameters"] else "read only"})')
+
+    def _warn(self, line: str) -> None:
+        self.get_logger().warning(line)
 
     def _tick(self) -> None:
         for stream in self.streams:

@@ -17,8 +17,9 @@ is a new participant (as the command line without its daemon), which waits for t
 services, then calls each once and times the answer; the set writes the value it has just
 read, so the run is not re-tuned. A call still open when the probe is stopped is not counted.
 ``churn`` is a participant that joins and leaves every period, with a node, a subscription of
-the topic and a parameter client. ``echo`` is ``ros2 topic echo /diagnostics``. ``foxglove`` is the Foxglove app on the live view
-(``run --live PORT``): a protocol client subscribed to every channel it offers. Each probe runs
+the topic and a parameter client. ``echo`` is ``ros2 topic echo /diagnostics``. ``foxglove``
+is the Foxglove app on the live view (``run --live PORT``): a protocol client subscribed to
+every channel it offers. Each probe runs
 until SIGINT or SIGTERM, then writes its figures as JSON to ``--out`` and prints ``PROBE
 DONE``. It prints ``PROBE READY`` once it runs (``hz``, ``echo``: once a publisher is matched).
 """
@@ -252,7 +253,7 @@ def _churn(args: argparse.Namespace) -> int:
 
 
 def _foxglove(args: argparse.Namespace) -> int:
-    """A Foxglove client of the live view, subscribed to every channel, counting messages."""
+    """Be a Foxglove client of the live view, subscribed to every channel, counting messages."""
     import time
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from support.foxglove import FoxgloveClient

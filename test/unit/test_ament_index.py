@@ -77,7 +77,7 @@ def test_a_folder_without_package_xml_is_refused(tmp_path, capsys):
 def test_main_registers_into_the_prefix_given(tmp_path, capsys):
     assert ament_index.main(['register', '--prefix', str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert ('executables for ros2 run: container controller ik mcap_logger motor_sim '
+    assert ('executables for ros2 run: container controller ik live_view mcap_logger motor_sim '
             'resonant-ctrl') in out
     script = (tmp_path / 'lib' / 'resonant_ctrl' / 'ik').read_text()
     assert script.startswith(f'#!{sys.executable}\n')

@@ -144,3 +144,21 @@ def test_names_values_and_stamps():
     with pytest.raises(ValueError):
         header_stamp_ns(b'\x00\x00\x00\x00' + header[4:] + b'\x00' * 8)  # big endian
     assert len({t.topic for t in LIVE_TOPICS}) == len(LIVE_TOPICS)
+
+
+def test_the_layout_names_only_topics_the_live_view_offers():
+    """config/foxglove_layout.json works live: each topic it reads is a live channel."""
+    import json
+    import re
+
+    from resonant_ctrl.live.topics import TF_TOPICS
+    from support import ROOT
+
+    layout = json.loads((ROOT / 'config' / 'foxglove_layout.json').read_text())
+    text = json.dumps(layout)
+    named = set(re.findall(r'"(/[a-z_/]+)', text))  # topics, and the plots' message paths
+    named |= {m.split('.')[0] for m in re.findall(r'"value": "(/[a-z_/]+\.[^"]*)"', text)}
+    offered = {'/' + t.topic.lstrip('/') for t in LIVE_TOPICS} | {f'/{t}' for t in TF_TOPICS}
+    assert {'/robot_description', '/joint_states', '/markers', '/tip/error',
+            '/motor_commands'} <= named
+    assert named <= offered, named - offered

@@ -1,0 +1,1 @@
+"""Unit tests of resonant_ctrl.identification."""

@@ -1,0 +1,208 @@
+"""Tests of the motor identification on records of the package's own motor model."""
+
+import math
+
+import numpy as np
+import pytest
+from resonant_ctrl.config.factories import plants_from
+from resonant_ctrl.controller import design_resonant, discretize
+from resonant_ctrl.identification import (
+    chirp, identify_joint, identify_joints, merged_settings, simulate_joint, steps)
+from resonant_ctrl.params import CONTROLLER
+from resonant_ctrl.sim import MotorBank, MotorModel, PAPER_GAIN, PAPER_GEAR_RATIOS
+from resonant_ctrl.sim import PAPER_TIME_CONSTANT
+
+K = PAPER_GAIN
+T = PAPER_TIME_CONSTANT
+COUNTS = 65536
+#: Coulomb friction of each joint [V]: the rigid arm's default (0.0748 V) and two others.
+FRICTION = (0.0748, 0.2, 0.04)
+
+
+def resolution(ratio):
+    """Return one count of the 65536-count motor encoder at the joint [rad]."""
+    return 2.0 * math.pi / (COUNTS * ratio)
+
+
+def test_linear_plant_is_recovered_exactly(recorder):
+    # (a) The paper's three drives, no friction, ideal sensor, driven by a chirp.
+    bank = MotorBank.paper()
+    signal = chirp(2.0, f0=0.5, f1=40.0, duration=3.0)
+    records = [recorder(signal, motor) for motor in bank.motors]
+    t = records[0][0]
+    u = np.column_stack([r[1] for r in records])
+    q = np.column_stack([r[2] for r in records])
+    results = identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction=False)
+    for result in results:
+        assert result.value('K') == pytest.approx(K, rel=1e-3)
+        assert result.value('T') == pytest.approx(T, rel=1e-3)
+        # Measured: 1e-13 relative (the exact model of the data); 1e-9 leaves headroom.
+        assert abs(result.value('K') / K - 1) < 1e-9
+        assert abs(result.value('T') / T - 1) < 1e-9
+        assert result.residual_rms < 1e-12
+        assert result.not_identified == {}
+
+
+def test_quantised_record_with_friction_is_recovered_within_its_interval(recorder):
+    # (b) 65536 counts/rev on each motor, Coulomb friction, alternating steps with rests
+    # (the joint reverses, stops against its friction and sticks between the steps).
+    signal = steps(2.0, hold=0.05, rest=0.05, duration=3.0)
+    for ratio, friction in zip(PAPER_GEAR_RATIOS, FRICTION):
+        motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+        t, u, q = recorder(signal, motor, friction_voltage=friction, substeps=10)
+        result = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
+        assert result.not_identified == {}
+        truth = {'K': K, 'T': T, 'friction_voltage': friction}
+        limits = {'K': 0.01, 'T': 0.01, 'friction_voltage': 0.05}
+        for name, value in truth.items():
+            estimate = result.estimates[name]
+            assert abs(estimate.value / value - 1) < limits[name], (ratio, name)
+            assert estimate.contains(value), (ratio, name, estimate, value)
+            # The intervals are informative: narrower than the targets.
+            assert estimate.relative_half_width < limits[name]
+        # The residual is the encoder's rounding (one count / sqrt(12)), no more.
+        assert result.residual_rms < 1.2 * resolution(ratio) / math.sqrt(12.0)
+
+
+def test_chirp_with_friction_meets_the_targets(recorder):
+    # A sweep reverses inside samples, where the record's time-stepping friction is off by
+    # up to one substep: the errors measured are -2.4e-4 (K), -3.5e-4 (T), -3.7e-3 (friction),
+    # each inside its interval (half-widths 4.1e-4, 6.1e-4, 6.5e-3).
+    ratio = PAPER_GEAR_RATIOS[0]
+    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    t, u, q = recorder(chirp(2.0, f0=0.5, f1=40.0, duration=3.0), motor,
+                       friction_voltage=FRICTION[0], substeps=10)
+    result = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
+    assert result.value('K') == pytest.approx(K, rel=0.01)
+    assert result.value('T') == pytest.approx(T, rel=0.01)
+    assert result.value('friction_voltage') == pytest.approx(FRICTION[0], rel=0.05)
+
+
+def test_no_motion_is_not_identifiable(recorder):
+    # (c) Zero voltage: the joint does not move.
+    ratio = PAPER_GEAR_RATIOS[1]
+    t = np.arange(2000) * 1e-3
+    q = np.zeros(t.size)
+    result = identify_joint(t, np.zeros(t.size), q, ratio, joint='joint2',
+                            resolution=resolution(ratio))
+    assert result.estimates == {}
+    assert set(result.not_identified) == {'K', 'T', 'friction_voltage'}
+    assert 'hardly moved' in result.not_identified['K']
+    assert result.settings() == {}
+    with pytest.raises(KeyError, match='joint2.K was not identified: the joint hardly moved'):
+        result.value('K')
+
+
+def test_tiny_constant_voltage_is_not_identifiable(recorder):
+    # (c) 0.05 V against 0.0748 V of friction: the joint sticks; without friction it creeps
+    # at a constant voltage, which cannot separate K from T.
+    ratio = PAPER_GEAR_RATIOS[0]
+    t = np.arange(2000) * 1e-3
+    u = np.full(t.size, 0.05)
+    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+
+    class Constant:
+        def sample(self, ts, tail):
+            return t, u[:, None]
+
+    _, _, q = recorder(Constant(), motor, friction_voltage=FRICTION[0], substeps=5)
+    stuck = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
+    assert stuck.estimates == {} and 'hardly moved' in stuck.not_identified['T']
+    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    _, _, q = recorder(Constant(), motor)
+    creeping = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
+    assert creeping.estimates == {}
+    assert 'voltage is constant (0.05 V)' in creeping.not_identified['T']
+
+
+def test_no_velocity_reversal_leaves_friction_unidentified(recorder):
+    # Positive steps only: the joint never reverses, so Coulomb friction is a constant
+    # voltage; it is fitted as a load offset and K, T stay exact to the encoder.
+    ratio = PAPER_GEAR_RATIOS[2]
+    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    signal = steps(2.0, hold=0.05, rest=0.05, duration=2.0)
+    t, u, q = recorder(signal, motor)
+    u_one_way = np.abs(u) + 0.5
+    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    q = simulate_joint(u_one_way - FRICTION[2], K, T, ratio, 1e-3)
+    counts = np.round(q * ratio / motor.count_angle) * motor.count_angle / ratio
+    result = identify_joint(t, u_one_way, counts, ratio, resolution=resolution(ratio))
+    assert 'reversal' in result.not_identified['friction_voltage']
+    assert result.value('K') == pytest.approx(K, rel=1e-3)
+    assert result.value('T') == pytest.approx(T, rel=1e-3)
+    assert result.value('load_offset') == pytest.approx(FRICTION[2], rel=0.01)
+    assert 'joint1.friction_voltage' not in result.settings()
+
+
+def test_gravity_needs_a_range_of_angles(recorder):
+    ratio = PAPER_GEAR_RATIOS[1]
+    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    t, u, q = recorder(steps(2.0, 0.05, 0.05, 2.0), motor)
+    result = identify_joint(t, u, q, ratio, friction=False, load='gravity',
+                            resolution=resolution(ratio))
+    assert 'cannot be told from a constant' in result.not_identified['load_cos']
+    assert 'load_sin' in result.not_identified
+    # The constant is still fitted (and, as there is none, found zero).
+    assert abs(result.value('load_offset')) < 1e-4
+    assert result.value('K') == pytest.approx(K, rel=1e-3)
+
+
+def test_gravity_load_is_identified_over_a_wide_swing():
+    # Joint 3 swinging over ~1.5 rad against a load 0.3 cos q + 0.1 sin q + 0.05 [V].
+    ratio = PAPER_GEAR_RATIOS[2]
+    _, u = steps(4.0, hold=0.6, rest=0.2, duration=3.2).sample(1e-3, tail=0.2)
+    t = np.arange(u.shape[0]) * 1e-3
+    load = (0.05, 0.3, 0.1)
+    q = simulate_joint(u[:, 0], K, T, ratio, 1e-3, 0.1, load, position=-0.7)
+    result = identify_joint(t, u[:, 0], q, ratio, load='gravity')
+    for name, value in zip(('load_offset', 'load_cos', 'load_sin'), load):
+        assert result.value(name) == pytest.approx(value, rel=1e-6)
+    assert result.value('friction_voltage') == pytest.approx(0.1, rel=1e-6)
+
+
+def test_settings_round_trip_into_the_design(recorder):
+    # (e) The identified settings build the same controllers as the true values.
+    signal = steps(2.0, hold=0.05, rest=0.05, duration=3.0)
+    results = []
+    for index, (ratio, friction) in enumerate(zip(PAPER_GEAR_RATIOS, FRICTION)):
+        motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+        t, u, q = recorder(signal, motor, friction_voltage=friction, substeps=10)
+        results.append(identify_joint(t, u, q, ratio, joint=f'joint{index + 1}',
+                                      resolution=resolution(ratio)))
+    settings = merged_settings(results)
+    specs = {spec.name: spec for spec in CONTROLLER}
+    assert len(settings) == 9
+    for name, value in settings.items():
+        assert specs[name].validate(value) == value          # in range, right type
+    values = {spec.name: spec.default for spec in CONTROLLER}
+    values.update(settings)
+    lam = 10.0 * T
+    omega0 = 1.295
+    for plant, truth in zip(plants_from(values), plants_from(
+            {spec.name: spec.default for spec in CONTROLLER})):
+        assert plant.gear_ratio == truth.gear_ratio
+        identified = design_resonant(plant, lam, omega0)
+        exact = design_resonant(truth, lam, omega0)
+        np.testing.assert_allclose(identified.num, exact.num, rtol=1e-3)
+        np.testing.assert_allclose(identified.den, exact.den, rtol=1e-3)
+        assert identified.lag_pole == pytest.approx(exact.lag_pole, rel=1e-3)
+        # The discrete controllers (parallel sections) agree across the band.
+        z = np.exp(1j * np.array([0.3, 3.0, 30.0, 300.0, 3000.0]) * 1e-3)
+        responses = [sum(section.evaluate(z) for section in discretize(d, ts=1e-3).sections)
+                     for d in (identified, exact)]
+        np.testing.assert_allclose(responses[0], responses[1], rtol=1e-3)
+    for index, friction in enumerate(FRICTION):
+        identified = settings[f'joint{index + 1}.friction_voltage']
+        assert identified == pytest.approx(friction, rel=0.05)
+
+
+def test_bad_records_are_refused():
+    t = np.arange(100) * 1e-3
+    with pytest.raises(ValueError, match='same length'):
+        identify_joint(t, np.zeros(99), np.zeros(100), 185.0)
+    uneven = t.copy()
+    uneven[50:] += 5e-4
+    with pytest.raises(ValueError, match='uniform'):
+        identify_joint(uneven, np.zeros(100), np.zeros(100), 185.0)
+    with pytest.raises(ValueError, match='load must be one of'):
+        identify_joint(t, np.zeros(100), np.zeros(100), 185.0, load='spring')
