@@ -406,6 +406,24 @@ IK = [MODE, FRAME] + ARM + TIP_PATH + [JOINT_NAMES_PARAM] + [
     _diagnostics_period('counts (messages in and out, dropped by reason)'),
 ] + _realtime_scheduling('ik', REFERENCE_PRIORITY) + [AUTOSTART]
 
+#: The identification experiments (:data:`resonant_ctrl.identification.EXPERIMENTS`; a test
+#: ties the two).
+EXPERIMENTS = ('none', 'chirp', 'prbs', 'steps')
+EXPERIMENT = [
+    ParamSpec('experiment', 'none', 'identification experiment: this excitation (volts) is '
+              "added to the controllers' outputs, before their saturation, while they keep "
+              'tracking (resonant-ctrl run --experiment; docs/identification.md); none = a '
+              'tracking run', choices=EXPERIMENTS, read_only=True),
+    ParamSpec('experiment.amplitude', [1.0, 1.0, 1.0], 'excitation amplitude per joint; each '
+              "must stay below the joint's voltage_limit", 'V', low=0.0, high=1000.0,
+              length=3, read_only=True),
+    ParamSpec('experiment.start', 1.0, 'the excitation starts this long after the first '
+              'cycle (the loop settled on the path first)', 's', low=0.0, high=3600.0,
+              read_only=True),
+    ParamSpec('experiment.duration', 4.0, 'how long the excitation lasts', 's', low=0.1,
+              high=3600.0, read_only=True),
+]
+
 CONTROLLER = [MODE] + _joint_plant_specs() + [
     ParamSpec(f'{joint}.lambda', 10.0 * PAPER_T, f'{joint} tuning time constant λ '
               '(closed-loop double pole at -1/λ)', 's', low=0.0, high=10.0, exclusive_low=True)
@@ -425,6 +443,14 @@ CONTROLLER = [MODE] + _joint_plant_specs() + [
               'feedforward (its v_s, or v_th of a soft friction); 0 = the shared '
               'friction_velocity', 'rad/s', low=0.0, high=100.0)
     for joint in JOINTS
+] + [
+    spec for joint in JOINTS for spec in (
+        ParamSpec(f'{joint}.design_K', 0.0, f'{joint} motor gain the controller is designed '
+                  f'with, when its model differs from the shared {joint}.K (an identified '
+                  f'motor: resonant-ctrl identify --write); 0 = {joint}.K', 'rad/(V s)',
+                  low=0.0, high=1e6),
+        ParamSpec(f'{joint}.design_T', 0.0, f'{joint} motor time constant the controller is '
+                  f'designed with; 0 = {joint}.T', 's', low=0.0, high=10.0))
 ] + [
     ParamSpec('friction_velocity', DEFAULT_FRICTION_VELOCITY, 'smoothing velocity v_s of the '
               'friction feedforward: u_ff = friction_voltage tanh(qdot_setpoint / v_s)',
@@ -477,7 +503,7 @@ CONTROLLER = [MODE] + _joint_plant_specs() + [
                    "commands (the forward_command_controller's joints parameter): each one "
                    "of joint_names, or joint1..joint3 for the arm's joints 1..3",
                    read_only=True),
-] + _realtime_scheduling('controller', CRITICAL_PRIORITY) + [AUTOSTART]
+] + EXPERIMENT + _realtime_scheduling('controller', CRITICAL_PRIORITY) + [AUTOSTART]
 
 
 def command_indices(joint_names: Sequence[str], command_joints: Sequence[str]) -> list[int]:

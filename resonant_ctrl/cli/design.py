@@ -105,7 +105,7 @@ def _resolve(args: argparse.Namespace) -> _Choice:
         k, t, factor, omega0 = preset.K, preset.T, preset.lambda_factor, preset.omega0
         lam = factor * t
     else:
-        k, t = run.plants[index].K, run.plants[index].T
+        k, t = run.controller_plants[index].K, run.controller_plants[index].T
         lam, omega0 = run.controller.lambdas[index], run.omega0
         factor = lam / t
     k = args.K if args.K is not None else k

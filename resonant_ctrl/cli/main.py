@@ -16,8 +16,8 @@ import sys
 from resonant_ctrl import __version__
 
 #: Subcommand modules; each has ``add_parser(subparsers)`` and ``run(args) -> int``.
-SUBCOMMANDS = ('design', 'simulate', 'tune', 'study', 'run', 'analyze', 'frames', 'replay',
-               'params')
+SUBCOMMANDS = ('design', 'simulate', 'tune', 'study', 'run', 'analyze', 'identify', 'frames',
+               'replay', 'params')
 
 
 def build_parser() -> argparse.ArgumentParser:

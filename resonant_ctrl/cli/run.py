@@ -35,7 +35,7 @@ from resonant_ctrl.config import default_config, parse_overrides
 from resonant_ctrl.graph import plan_graph, Supervisor
 from resonant_ctrl.graph.plan import LIVE_PORT, SKIPPABLE_NODES
 from resonant_ctrl.graph.transport import describe_transport
-from resonant_ctrl.params import MODES
+from resonant_ctrl.params import EXPERIMENTS, MODES
 
 if TYPE_CHECKING:  # the checks import the analysis and the model: only after a run
     from resonant_ctrl.study.run_checks import RunCheck
@@ -58,6 +58,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='run trajectory, ik, controller and motor_sim in one process, as '
                              'a component container (resonant_ctrl.nodes.container); the '
                              'recorder stays in its own (docs/performance.md)')
+    parser.add_argument('--experiment', choices=[e for e in EXPERIMENTS if e != 'none'],
+                        default=None,
+                        help='an identification experiment: the controller adds this '
+                             'excitation to its outputs while it tracks (-p controller:'
+                             'experiment.amplitude/start/duration); then resonant-ctrl '
+                             'identify BAG (docs/identification.md)')
     parser.add_argument('--live', type=int, nargs='?', const=LIVE_PORT, default=None,
                         metavar='PORT',
                         help='serve the run live to Foxglove (the live_view node: '
@@ -109,8 +115,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     with tempfile.TemporaryDirectory(prefix='resonant_ctrl_') as work:
         try:
+            overrides = parse_overrides(args.param)
+            if args.experiment is not None:
+                overrides.setdefault('controller', {})['experiment'] = args.experiment
             plan = plan_graph(config, Path(work), args.mode, args.loops, args.bag,
-                              args.domain_id, overrides=parse_overrides(args.param),
+                              args.domain_id, overrides=overrides,
                               namespace=args.namespace, skip=tuple(args.skip),
                               compose=args.compose, live=args.live,
                               live_params=args.live_params)

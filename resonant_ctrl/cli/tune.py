@@ -93,7 +93,7 @@ class ProgressBar:
 def _overrides(factor: float, harmonics: int, config: Path) -> str:
     from resonant_ctrl.config import load_run_config
     from resonant_ctrl.params import JOINTS
-    plants = load_run_config(config).plants
+    plants = load_run_config(config).controller_plants
     parts = [f'-p controller:{j}.lambda:={factor * plant.T:.6g}'
              for j, plant in zip(JOINTS, plants)]
     return ' '.join(parts + [f'-p controller:harmonics:={harmonics}'])

@@ -14,6 +14,7 @@ import math
 from typing import Any, Mapping
 
 from resonant_ctrl.controller.plant import MotorPlant
+from resonant_ctrl.identification.excitation import Excitation, EXPERIMENTS
 from resonant_ctrl.kinematics.arm import ArmGeometry
 from resonant_ctrl.params import JOINTS, PATH_KINDS, SPEED_LAWS
 from resonant_ctrl.trajectory import (
@@ -22,7 +23,8 @@ from resonant_ctrl.trajectory import (
 from resonant_ctrl.trajectory.ellipse import Ellipse
 from resonant_ctrl.trajectory.path_trajectory import RunTrajectory
 
-__all__ = ['arm_from', 'ellipse_from', 'PATH_BUILDERS', 'plants_from', 'trajectory_from']
+__all__ = ['arm_from', 'ellipse_from', 'excitation_from', 'PATH_BUILDERS', 'plants_from',
+           'trajectory_from']
 
 
 def plants_from(values: Mapping[str, Any]) -> tuple[MotorPlant, ...]:
@@ -121,3 +123,25 @@ def arm_from(values: Mapping[str, Any]) -> ArmGeometry:
                        forearm=values['arm.forearm'],
                        lower_limits=tuple(values['arm.lower_limits']),
                        upper_limits=tuple(values['arm.upper_limits']))
+
+
+def excitation_from(values: Mapping[str, Any]) -> Excitation | None:
+    """
+    Return the experiment's excitation of the controller's values, or None (``none``).
+
+    Raises
+    ------
+    ValueError
+        If an amplitude is not below its joint's ``voltage_limit`` (the message names both).
+
+    """
+    name = values['experiment']
+    if name == 'none':
+        return None
+    amplitudes = [float(a) for a in values['experiment.amplitude']]
+    for joint, amplitude in zip(JOINTS, amplitudes):
+        limit = values[f'{joint}.voltage_limit']
+        if not amplitude < limit:
+            raise ValueError(f'experiment {name}: experiment.amplitude {amplitude:g} V of '
+                             f'{joint} must be below {joint}.voltage_limit = {limit:g} V')
+    return EXPERIMENTS[name](amplitudes, duration=values['experiment.duration'])

@@ -56,7 +56,7 @@ def design_figures(config: RunConfig) -> dict[str, Any]:
                           if (config.path_kind, config.speed_law) == ('ellipse', 'constant')
                           else f'path.kind {config.path_kind}, speed.law {config.speed_law}'),
         'harmonics': tuning.harmonics}
-    for joint, plant, lam in zip(JOINTS, config.plants, tuning.lambdas):
+    for joint, plant, lam in zip(JOINTS, config.controller_plants, tuning.lambdas):
         robustness = design_robustness(design_resonant(plant, lam=lam, omega0=config.omega0,
                                                        harmonics=tuning.harmonics))
         figures[joint] = {

@@ -25,13 +25,15 @@ import os
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
-from resonant_ctrl.config.factories import arm_from, plants_from, trajectory_from
+from resonant_ctrl.config.factories import (
+    arm_from, excitation_from, plants_from, trajectory_from)
 from resonant_ctrl.config.files import (
     BUILTIN_PARAMETERS, check_sections, check_value, ConfigError, flatten, load_params_file,
     node_sections, overrides_document, parse_params, set_parameter)
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
 from resonant_ctrl.controller.friction import coulomb_voltages, DEFAULT_FRICTION_VELOCITY
 from resonant_ctrl.controller.plant import MotorPlant
+from resonant_ctrl.identification.excitation import Excitation
 from resonant_ctrl.kinematics.arm import ArmGeometry, Elbow, JointLimitError, UnreachableError
 from resonant_ctrl.omega0 import resolve_omega0
 from resonant_ctrl.params import (
@@ -67,6 +69,10 @@ class ControllerConfig:
     #: Each joint's own smoothing velocity [rad/s] (0 = ``friction_velocity``) and the shape.
     friction_velocities: tuple[float, ...] = (0.0, 0.0, 0.0)
     friction_shape: str = 'tanh'
+    #: The motor model the controllers are designed with, per joint, where it differs from
+    #: the shared one (``jointN.design_K``, ``.design_T``; 0 = the shared value).
+    design_gains: tuple[float, ...] = (0.0, 0.0, 0.0)
+    design_time_constants: tuple[float, ...] = (0.0, 0.0, 0.0)
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> ControllerConfig:
@@ -79,10 +85,19 @@ class ControllerConfig:
                    friction_velocity=values['friction_velocity'],
                    friction_lead=values['friction_lead'],
                    friction_velocities=tuple(values[f'{j}.friction_velocity'] for j in JOINTS),
-                   friction_shape=values['friction_shape'])
+                   friction_shape=values['friction_shape'],
+                   design_gains=tuple(values[f'{j}.design_K'] for j in JOINTS),
+                   design_time_constants=tuple(values[f'{j}.design_T'] for j in JOINTS))
+
+    def models(self, plants: Sequence[MotorPlant]) -> tuple[MotorPlant, ...]:
+        """Return the motors as the controllers model them: ``plants`` with ``design_*``."""
+        return tuple(MotorPlant(K=k or p.K, T=t or p.T, gear_ratio=p.gear_ratio)
+                     for p, k, t in zip(plants, self.design_gains,
+                                        self.design_time_constants))
 
     def settings(self, plants: Sequence[MotorPlant], ts: float, omega0: float) -> BankSettings:
-        """Return the :class:`BankSettings` of these motors, sample time and ω0 [rad/s]."""
+        """Return the :class:`BankSettings` of these motors (as modelled), ts and ω0 [rad/s]."""
+        plants = self.models(plants)
         return BankSettings(
             joints=tuple(JointTuning(K=p.K, T=p.T, gear_ratio=p.gear_ratio, lam=lam,
                                      voltage_limit=limit, friction_voltage=friction,
@@ -356,6 +371,11 @@ class RunConfig:
         return self.trajectory
 
     @property
+    def controller_plants(self) -> tuple[MotorPlant, ...]:
+        """Return the motors as the controllers model them (``jointN.design_K/T``)."""
+        return self.controller.models(self.plants)
+
+    @property
     def path_kind(self) -> str:
         """Return ``path.kind``."""
         return str(self.parameters['trajectory']['path.kind'])
@@ -378,6 +398,16 @@ class RunConfig:
     def bank_settings(self) -> BankSettings:
         """Return the three controllers' settings, designed for :attr:`omega0`."""
         return self.controller.settings(self.plants, self.ts, self.omega0)
+
+    @property
+    def excitation(self) -> Excitation | None:
+        """Return the excitation of the identification experiment (None: a tracking run)."""
+        return excitation_from(self.parameters['controller'])
+
+    @property
+    def excitation_start(self) -> float:
+        """Return when the excitation starts after the first cycle [s]."""
+        return float(self.parameters['controller']['experiment.start'])
 
     def motor_bank(self) -> JointDrives:
         """Return the simulated plant (``motor_sim``'s ``dynamics``)."""
@@ -564,6 +594,17 @@ def check_run(config: RunConfig, duration: float = 0.0) -> None:
     """
     source = config.source
     traj, sim = config.parameters['trajectory'], config.parameters['motor_sim']
+    try:
+        excitation = config.excitation
+    except ValueError as error:
+        raise ConfigError(f'{source}: controller: {error}') from None
+    if excitation is not None and duration > 0.0:
+        end = config.excitation_start + excitation.duration
+        if end > duration:
+            raise ConfigError(
+                f'{source}: controller: the run ends at {duration:.3f} s, before the '
+                f'experiment {excitation.name} (experiment.start + experiment.duration = '
+                f'{end:g} s): run more loops')
     path = describe_path(traj)
     try:
         check_path(config.trajectory, config.arm, config.elbow, 1.0 / traj['rate'], duration)

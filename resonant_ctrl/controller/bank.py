@@ -153,15 +153,24 @@ class ControllerBank:
             widths, [0.0] * len(self._gears), self._shape)
 
     def update(self, setpoints: Sequence[float], positions: Sequence[float],
-               velocities: Sequence[float] | None = None) -> list[float]:
+               velocities: Sequence[float] | None = None,
+               extra: Sequence[float] | None = None) -> list[float]:
         """
         Run one cycle: joint setpoints and measured joint angles in, motor voltages out.
 
         ``velocities`` are the setpoint velocities [rad/s] (what the JointState setpoints
         carry), for the friction feedforward; without them, or with the feedforward off, the
-        output is the feedback alone. The returned list is reused between calls.
+        output is the feedback alone. ``extra`` are voltages added before the saturation (an
+        identification experiment's excitation). The returned list is reused between calls.
         """
         out = self.output
+        if extra is not None:
+            ff = (self._feedforward(velocities) if self.friction and velocities is not None
+                  else (0.0, 0.0, 0.0))
+            for i, (controller, gear) in enumerate(zip(self.controllers, self._gears)):
+                out[i] = controller.step(gear * (setpoints[i] - positions[i]),
+                                         ff[i] + extra[i])
+            return out
         if self.friction and velocities is not None:
             ff = self._feedforward(velocities)
             for i, (controller, gear) in enumerate(zip(self.controllers, self._gears)):
@@ -242,7 +251,8 @@ class ControllerBank:
         return new
 
     def _handover_update(self, setpoints: Sequence[float], positions: Sequence[float],
-                         velocities: Sequence[float] | None = None) -> list[float]:
+                         velocities: Sequence[float] | None = None,
+                         extra: Sequence[float] | None = None) -> list[float]:
         """Run the first cycle after :meth:`retuned`: match the old output, then step."""
         del self.update  # back to the class method from the next cycle on
         new_ff = (list(self._feedforward(velocities))
@@ -254,7 +264,7 @@ class ControllerBank:
             fresh.match_output(error, old.unsaturated_output(error) + old_ff[i] - new_ff[i])
         self._previous = ()
         self._previous_ff = (self._widths, [0.0] * len(self._gears), self._shape)
-        return self.update(setpoints, positions, velocities)
+        return self.update(setpoints, positions, velocities, extra)  # the same extra for both
 
     def _previous_feedforward(self, velocities: Sequence[float] | None) -> list[float]:
         """Return the feedforward the bank before the handover would give now [V]."""

@@ -167,8 +167,11 @@ class BaselineBank:
         self.output = [0.0] * len(self.controllers)
 
     def update(self, setpoints: Sequence[float], positions: Sequence[float],
-               velocities: Sequence[float] | None = None) -> list[float]:
+               velocities: Sequence[float] | None = None,
+               extra: Sequence[float] | None = None) -> list[float]:
         """Run one cycle: joint setpoints and angles in, motor voltages out (no feedforward)."""
+        if extra is not None:
+            raise ValueError('the baseline controllers take no excitation')
         out = self.output
         for i, (controller, gear) in enumerate(zip(self.controllers, self._gears)):
             out[i] = controller.step(gear * (setpoints[i] - positions[i]))

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import NamedTuple, Sequence
+from typing import Callable, Iterable, NamedTuple, Sequence
 
 import numpy as np
 from resonant_ctrl.controller.bank import BankSettings
@@ -71,7 +71,9 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
              motors: JointDrives,
              steps: int, start: Sequence[float] | None = None, elbow: Elbow = 'up',
              baseline: str | None = None, delay: float = 0.0,
-             retunes: Sequence[tuple[int, BankSettings] | Retune] = ()) -> LoopRun:
+             retunes: Sequence[tuple[int, BankSettings] | Retune] = (),
+             excitation: Callable[[float], Iterable[float]] | None = None,
+             excitation_start: float = 0.0) -> LoopRun:
     """
     Run the loop for ``steps`` steps of ``settings.ts``.
 
@@ -103,6 +105,9 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
         (:meth:`~resonant_ctrl.controller.bank.ControllerBank.retuned`), as the controller
         node re-designs between two cycles; with ``reset`` their states start from zero there,
         as after the node's ``~/reset``.
+    excitation, excitation_start
+        An identification experiment: voltages added to the controllers' outputs, as the
+        controller node adds them (:class:`~resonant_ctrl.loop.control.ControlCore`).
 
     Returns
     -------
@@ -115,7 +120,8 @@ def simulate(trajectory: Trajectory, arm: ArmGeometry, settings: BankSettings,
     ts = settings.ts
     ts_ns = int(round(ts * 1e9))
     plant = LockstepPlant(motors, ts_ns, delay=delay)
-    control = ControlCore(baseline=baseline)
+    control = ControlCore(baseline=baseline, excitation=excitation,
+                          excitation_start=excitation_start)
     control.design(settings)
     schedule = {change[0]: Retune(*change) for change in retunes}
     ik = IkCore(arm, elbow)

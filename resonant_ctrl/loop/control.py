@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Any, Callable, Mapping, NamedTuple, Sequence
+from typing import Any, Callable, Iterable, Mapping, NamedTuple, Sequence
 
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank
 from resonant_ctrl.controller.baseline import BaselineBank
@@ -136,6 +136,11 @@ class ControlCore:
         ``settings_of(values, omega0)``: the settings that parameter values give for an ω0
         (the configuration's :func:`resonant_ctrl.config.bank_settings`), for
         :meth:`configure`; without it only :meth:`design` designs.
+    excitation, excitation_start
+        An identification experiment: ``excitation(t)``, the voltages [V] added to the
+        controllers' outputs before their saturation at ``t`` [s] after ``excitation_start``
+        [s] past the first cycle (:mod:`resonant_ctrl.identification.excitation`); the
+        controllers keep tracking beneath it.
 
     """
 
@@ -143,9 +148,17 @@ class ControlCore:
                  stale_action: str = 'zero',
                  clock: Callable[[], float] = time.monotonic,
                  baseline: str | None = None,
-                 settings_of: SettingsOf | None = None) -> None:
+                 settings_of: SettingsOf | None = None,
+                 excitation: Callable[[float], Iterable[float]] | None = None,
+                 excitation_start: float = 0.0) -> None:
         """Start without a design: nothing is answered until the first one."""
+        if excitation is not None and baseline is not None:
+            raise ValueError('an experiment excites the resonant controllers, not a baseline')
         self.lockstep = lockstep
+        self.excitation = excitation
+        self.excitation_start_ns = int(round(excitation_start * 1e9))
+        #: The stamp of the first cycle (the experiment's time origin).
+        self.first_stamp: int | None = None
         self.settings_of = settings_of
         self.baseline = baseline
         self.bank: ControllerBank | BaselineBank | None = None
@@ -167,10 +180,13 @@ class ControlCore:
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any], settings_of: SettingsOf,
-                    clock: Callable[[], float] = time.monotonic) -> ControlCore:
+                    clock: Callable[[], float] = time.monotonic,
+                    excitation: Callable[[float], Iterable[float]] | None = None
+                    ) -> ControlCore:
         """Return the core of the controller node's parameter values (not designed yet)."""
         return cls(values['mode'] == 'lockstep', values['stale_timeout'],
-                   values['stale_action'], clock, settings_of=settings_of)
+                   values['stale_action'], clock, settings_of=settings_of,
+                   excitation=excitation, excitation_start=values['experiment.start'])
 
     @property
     def settings(self) -> BankSettings | None:
@@ -371,7 +387,10 @@ class ControlCore:
             bank = self.bank
             if bank is None:
                 return None  # realtime before ω0 is known: the simulator holds zero volts
-            voltages = bank.update(setpoint, state, velocity)
+            if self.excitation is None:
+                voltages = bank.update(setpoint, state, velocity)
+            else:
+                voltages = bank.update(setpoint, state, velocity, self._excite(stamp_ns))
             self.updated_stamp = self.last_stamp = stamp_ns
             if math.isfinite(voltages[0] + voltages[1] + voltages[2]):
                 return voltages
@@ -379,6 +398,13 @@ class ControlCore:
             self._nonfinite = tuple(voltages)
             self._reset_bank()
             return _ZERO
+
+    def _excite(self, stamp_ns: int) -> tuple[float, ...]:
+        if self.first_stamp is None:
+            self.first_stamp = stamp_ns
+        assert self.excitation is not None
+        t = (stamp_ns - self.first_stamp - self.excitation_start_ns) * 1e-9
+        return tuple(self.excitation(t))
 
     def _zero(self, stamp_ns: int) -> Command:
         self.last_stamp = stamp_ns

@@ -48,6 +48,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from resonant_ctrl.bag import qos as qos_data
 from resonant_ctrl.config import bank_settings
+from resonant_ctrl.config.factories import excitation_from
 from resonant_ctrl.controller.bank import ControllerBank
 from resonant_ctrl.loop.control import Answer, Command, ControlCore, Design
 from resonant_ctrl.loop.inputs import InputEvent, JOINT_STATES
@@ -80,7 +81,8 @@ class ControllerNode(ManagedNode):
     def configure(self) -> None:
         """Build the core, design the controllers (if ω0 is known) and wire the topics."""
         self.design_publisher = self.create_publisher(String, '~/design', DESIGNS_QOS)
-        self.core = ControlCore.from_values(self.values, bank_settings)
+        self.core = ControlCore.from_values(self.values, bank_settings,
+                                            excitation=excitation_from(self.values))
         self.stats = LoopStatistics(self.values['ts'])
         #: Held by the loop around each cycle's statistics and by the diagnostics timer.
         self.stats_lock = threading.Lock()

@@ -46,7 +46,7 @@ def tuned(config: RunConfig, lambda_factor: float | None = None,
     given: dict[str, Any] = {}
     if lambda_factor is not None:
         given.update({f'{j}.lambda': lambda_factor * plant.T
-                      for j, plant in zip(JOINTS, config.plants)})
+                      for j, plant in zip(JOINTS, config.controller_plants)})
     if harmonics is not None:
         given['harmonics'] = harmonics
     if omega0 is not None:
@@ -84,7 +84,7 @@ def simulate_run(config: RunConfig, loops: float, baseline: str | None = None,
     """
     return simulate(config.trajectory, config.arm, config.bank_settings(), config.motor_bank(),
                     config.steps(loops), config.start_positions(), config.elbow, baseline,
-                    delay, retunes)
+                    delay, retunes, config.excitation, config.excitation_start)
 
 
 def simulate_config(config: str | os.PathLike, loops: float,
