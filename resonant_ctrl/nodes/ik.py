@@ -33,15 +33,13 @@ a joint state with wrong names or lengths, non-finite values or bad stamps.
 from __future__ import annotations
 
 from collections import deque
+import json
 import math
 import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
-from rcl_interfaces.msg import ParameterEvent
-from rclpy.parameter import parameter_value_to_python
-from rclpy.qos import qos_profile_parameter_events
 from resonant_ctrl.config.factories import arm_from, trajectory_from
 from resonant_ctrl.kinematics.arm import UnreachableError
 from resonant_ctrl.kinematics.urdf import robot_description
@@ -103,10 +101,10 @@ class IkNode(ManagedNode):
         if self.values['marker_period'] > 0.0:
             self.marker_publisher = self.create_publisher(MarkerArray, 'markers', LATCHED_QOS)
             self._every(self.values['marker_period'], self._publish_markers)
-            # The reference is the trajectory node's: its accepted path changes redraw it.
-            self.trajectory_node = self.get_namespace().rstrip('/') + '/trajectory'
-            self.create_subscription(ParameterEvent, '/parameter_events',
-                                     self._on_parameter_event, qos_profile_parameter_events)
+            # The reference is the trajectory node's: its path, latched, redraws it. (Not
+            # /parameter_events: that would match every participant's writer that joins,
+            # discovery work in this realtime process; docs/performance.md.)
+            self.create_subscription(String, 'trajectory/path', self._on_path, LATCHED_QOS)
         qos = stream_qos(self.values['mode'])
         self.setpoint_publisher = self.create_publisher(JointState, 'joint_setpoints', qos)
         self.tip_publisher = self.create_publisher(PointStamped, 'tip/actual', qos)
@@ -188,22 +186,21 @@ class IkNode(ManagedNode):
         text = robot_description(arm_from(values), values['frame_id'], values['tip_frame'])
         self.description_publisher.publish(String(data=text))
 
-    def _on_parameter_event(self, event: ParameterEvent) -> None:
-        """Draw the trajectory node's path after it accepted a change (a run-time switch)."""
-        if event.node != self.trajectory_node:
-            return
-        changed = {p.name: parameter_value_to_python(p.value)
-                   for p in event.changed_parameters if p.name in PATH_PARAMETERS}
-        if not changed:
-            return
-        self.followed.update(changed)
+    def _on_path(self, msg: String) -> None:
+        """Draw the trajectory node's path (``trajectory/path``: at start, after a switch)."""
         try:
-            self._set_ellipse({**self.values, **self.followed})
-        except ValueError as error:  # the trajectory took it: only the drawing is lost
-            self.get_logger().warning(f'cannot draw the path of {event.node}: {error}')
+            path = {k: v for k, v in json.loads(msg.data).items() if k in PATH_PARAMETERS}
+            values = {**self.values, **path}
+            self._set_ellipse(values)
+        except (ValueError, TypeError, AttributeError) as error:
+            # Only the drawing is lost: the reference is the trajectory node's own.
+            self.get_logger().warning(f'cannot draw the path of trajectory/path: {error}')
             return
-        self.get_logger().info(f'markers: the path of {event.node} ('
-                               + ', '.join(f'{k} = {v!r}' for k, v in changed.items()) + ')')
+        changed = {k: v for k, v in path.items() if self.followed.get(k, self.values[k]) != v}
+        self.followed = path
+        if changed:
+            self.get_logger().info('markers: the trajectory\'s path ('
+                                   + ', '.join(f'{k} = {v!r}' for k, v in changed.items()) + ')')
 
     def _set_ellipse(self, values: dict) -> None:
         path = trajectory_from(values)  # the tip path of path.kind

@@ -39,6 +39,7 @@ publishes and logs.
 
 from __future__ import annotations
 
+import json
 import time
 from typing import Any
 
@@ -51,12 +52,12 @@ from resonant_ctrl.nodes.common import (
     diagnostics_array, DIAGNOSTICS_QOS, diagnostics_timer, LATCHED_QOS, run_node, SAMPLED_QOS,
     set_stamp, stamp_to_ns, STREAM_QOS, stream_qos, TakenSubscription, until_shutdown)
 from resonant_ctrl.nodes.managed import ManagedNode
-from resonant_ctrl.params import TRAJECTORY
+from resonant_ctrl.params import TIP_PATH, TRAJECTORY
 from resonant_ctrl.trajectory.path_trajectory import RunTrajectory
 from resonant_ctrl.trajectory.switch import SwitchedTrajectory, Trajectory
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
 #: The sample step of the IK check of a path changed at run time [s] (the check before a run
 #: samples every step): one period in some 10 ms, not to stall the publishing.
@@ -81,6 +82,8 @@ class TrajectoryNode(ManagedNode):
                                                stream_qos(self.values['mode']))
         self.omega0_publisher = self.create_publisher(Float64, 'trajectory/omega0', LATCHED_QOS)
         self._publish_omega0()
+        self.path_publisher = self.create_publisher(String, 'trajectory/path', LATCHED_QOS)
+        self._publish_path(self.values)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                  DIAGNOSTICS_QOS)
         diagnostics_timer(self, self.values['diagnostics_period'], self._publish_diagnostics)
@@ -145,6 +148,12 @@ class TrajectoryNode(ManagedNode):
                  f'blending from stamp {at_ns} ns over {switched.blend_duration:.3f} s')
         self.get_logger().info(f'switched {where} to {self._describe(trajectory, values)}')
         self._publish_omega0()
+        self._publish_path(values)
+
+    def _publish_path(self, values: dict[str, Any]) -> None:
+        """Publish the path's parameters (``trajectory/path``, latched): what ik draws."""
+        self.path_publisher.publish(String(data=json.dumps(
+            {spec.name: values[spec.name] for spec in TIP_PATH}, sort_keys=True)))
 
     def _publish_omega0(self) -> None:
         self.omega0_publisher.publish(Float64(data=self.scheduler.trajectory.omega0))
