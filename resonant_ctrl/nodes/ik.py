@@ -199,7 +199,7 @@ class IkNode(ManagedNode):
         changed = {k: v for k, v in path.items() if self.followed.get(k, self.values[k]) != v}
         self.followed = path
         if changed:
-            self.get_logger().info('markers: the trajectory\'s path ('
+            self.get_logger().info("markers: the trajectory's path ("
                                    + ', '.join(f'{k} = {v!r}' for k, v in changed.items()) + ')')
 
     def _set_ellipse(self, values: dict) -> None:
