@@ -1,8 +1,9 @@
 """
 The live view (``run --live``) as a Foxglove client sees it: the protocol, /tf, parameters.
 
-A lockstep graph runs with ``--live 0 --live-params``; a client speaking the Foxglove
-WebSocket protocol (``websockets``, subprotocol ``foxglove.sdk.v1``: what the Foxglove app
+A lockstep graph runs in the namespace ``arm1`` with ``--live 0 --live-params`` (the view
+serves that graph's topics, ``/arm1/...``, and its nodes' parameters); a client speaking the
+Foxglove WebSocket protocol (``websockets``, subprotocol ``foxglove.sdk.v1``: what the Foxglove app
 does) reads the advertisements, subscribes to every channel, decodes the CDR of
 ``/joint_states``, ``/tf`` and ``/tip/actual``, and checks the tip that ``/tf`` and
 ``/tf_static`` give against ik's ``/tip/actual`` of the same stamp; the robot description,
@@ -24,6 +25,8 @@ from support.ros import domain_id, start_run, stop, wait_for_line
 
 pytestmark = pytest.mark.graph
 
+#: The graph's namespace.
+NS = '/arm1'
 #: The streams the client compares, at full rate (every state gets its /tf).
 FULL_RATE = '[joint_states,tip/actual,tip/error,motor_commands]'
 
@@ -57,44 +60,46 @@ def _stamp(header):
 
 
 def test_a_foxglove_client_sees_the_arm_live_and_retunes_it():
-    run = start_run('--loops', 0, '--live', 0, '--live-params',
+    run = start_run('--loops', 0, '--namespace', 'arm1', '--live', 0, '--live-params',
                     '-p', 'ik:tip_actual_rate:=1000.0',
                     '-p', f'live_view:full_rate_topics:={FULL_RATE}', domain=domain_id())
     try:
         serving = wait_for_line(run, 'serving ws://', timeout=180)[-1]
         port = int(re.search(r'ws://127\.0\.0\.1:(\d+)', serving)[1])
         with FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=60) as client:
-            topics = {'/' + t.topic.lstrip('/') for t in LIVE_TOPICS} | {
-                f'/{t}' for t in TF_TOPICS}
+            topics = {NS + '/' + t.topic.lstrip('/') for t in LIVE_TOPICS} | {
+                f'{NS}/{t}' for t in TF_TOPICS}
             client.wait_for(lambda: topics <= set(client.channels), 120, 'advertisements')
             assert {'parameters', 'time'} <= set(client.server_info['capabilities'])
-            assert client.channels['/joint_states']['schemaName'] == 'sensor_msgs/msg/JointState'
+            schema = client.channels[NS + '/joint_states']['schemaName']
+            assert schema == 'sensor_msgs/msg/JointState'
             client.subscribe(sorted(topics))
+            streams = (NS + '/tf', NS + '/tip/actual', NS + '/joint_states')
             client.wait_for(lambda: all(len(client.messages.get(t, [])) >= 300
-                                        for t in ('/tf', '/tip/actual', '/joint_states')),
+                                        for t in streams),
                             240, '300 transforms, tips and states')
-            client.wait_for(lambda: '/robot_description' in client.messages
-                            and '/tf_static' in client.messages, 60, 'the latched topics')
+            client.wait_for(lambda: NS + '/robot_description' in client.messages
+                            and NS + '/tf_static' in client.messages, 60, 'the latched topics')
 
-            description = client.decoded('/robot_description')[-1][1].data
+            description = client.decoded(NS + '/robot_description')[-1][1].data
             assert '<robot' in description and 'tip' in description
-            fixed = [t for _, m in client.decoded('/tf_static') for t in m.transforms]
+            fixed = [t for _, m in client.decoded(NS + '/tf_static') for t in m.transforms]
             tips = {_stamp(m.header): np.array([m.point.x, m.point.y, m.point.z])
-                    for _, m in client.decoded('/tip/actual')}
+                    for _, m in client.decoded(NS + '/tip/actual')}
             matched = 0
-            for _, message in client.decoded('/tf'):
+            for _, message in client.decoded(NS + '/tf'):
                 stamp = _stamp(message.transforms[0].header)
                 if stamp in tips:
                     position = _tip(list(message.transforms) + fixed, 'base_link', 'tip')
                     assert np.abs(position - tips[stamp]).max() <= 1e-9, stamp
                     matched += 1
             assert matched >= 100, (matched, len(tips))
-            states = client.decoded('/joint_states')
+            states = client.decoded(NS + '/joint_states')
             assert [s.name for _, s in states[:1]] == [['joint1', 'joint2', 'joint3']]
             assert client.times and client.times[-1] >= _stamp(states[0][1].header)
 
             # Parameters: the controller's own validation decides.
-            name = '/controller.joint1.lambda'
+            name = NS + '/controller.joint1.lambda'
             old = client.get_parameters([name])[name]
             assert isinstance(old, float) and old > 0
             assert client.set_parameters({name: -1.0}) == {name: old}
@@ -104,18 +109,18 @@ def test_a_foxglove_client_sees_the_arm_live_and_retunes_it():
             assert client.set_parameters({name: 0.04}) == {name: 0.04}
             client.wait_for(lambda: any(
                 json.loads(m.data)['values'].get('joint1.lambda') == 0.04
-                for _, m in client.decoded('/controller/design')), 120, 'the new design')
+                for _, m in client.decoded(NS + '/controller/design')), 120, 'the new design')
 
             # A run-time path switch: the markers draw the new path.
-            kind = '/trajectory.path.kind'
+            kind = NS + '/trajectory.path.kind'
             assert client.set_parameters({kind: 'circle'}) == {kind: 'circle'}
-            values = client.get_parameters(['/trajectory.path.center',
-                                            '/trajectory.path.circle.radius'])
-            center = np.array(values['/trajectory.path.center'])
-            radius = values['/trajectory.path.circle.radius']
+            values = client.get_parameters([NS + '/trajectory.path.center',
+                                            NS + '/trajectory.path.circle.radius'])
+            center = np.array(values[NS + '/trajectory.path.center'])
+            radius = values[NS + '/trajectory.path.circle.radius']
 
             def drawn_radii():
-                for _, markers in reversed(client.decoded('/markers')):
+                for _, markers in reversed(client.decoded(NS + '/markers')):
                     reference = [m for m in markers.markers if m.ns == 'reference'][0]
                     points = np.array([[p.x, p.y, p.z] for p in reference.points])
                     return np.linalg.norm(points - center, axis=1)
