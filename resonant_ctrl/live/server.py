@@ -153,7 +153,6 @@ class ServerCounts:
     """Messages logged per topic (while some client was subscribed)."""
     parameters_set: int = 0
     parameters_refused: int = 0
-    clients: int = 0
 
 
 class LiveServer:
@@ -205,8 +204,7 @@ class LiveServer:
         try:
             self.server = foxglove.start_server(
                 name=name, host=host, port=port, capabilities=capabilities,
-                server_listener=_Listener(self),  # type: ignore[arg-type]  # a Protocol
-                supported_encodings=['cdr'],
+                server_listener=_listener(self), supported_encodings=['cdr'],
                 context=self.context)
         except Exception as error:  # noqa: B902 - the SDK raises its own error types
             raise RuntimeError(f'cannot serve on {host}:{port}: {error}') from None
@@ -303,32 +301,30 @@ class LiveServer:
         return self._get(names)
 
 
-class _Listener:
-    """The server's callbacks (foxglove.websocket.ServerListener), on its thread."""
+def _listener(live: LiveServer) -> Any:
+    """Return the server's callbacks (a ``ServerListener``), which run on its thread."""
+    from foxglove.websocket import ServerListener
 
-    def __init__(self, live: LiveServer) -> None:
-        self.live = live
+    class Listener(ServerListener):
+        def on_subscribe(self, client: Any, channel: Any) -> None:
+            if channel.topic in live._latched:
+                live._resend(channel.topic)
 
-    def on_subscribe(self, client: Any, channel: Any) -> None:
-        if channel.topic in self.live._latched:
-            self.live._resend(channel.topic)
+        def on_get_parameters(self, client: Any, param_names: list[str],
+                              request_id: str | None = None) -> list[Any]:
+            try:
+                return live._get(param_names)
+            except Exception as error:  # noqa: B902 - a failure is the client's status
+                live._status(f'cannot get parameters: {error}', request_id)
+                return []
 
-    def on_unsubscribe(self, client: Any, channel: Any) -> None:
-        return None
+        def on_set_parameters(self, client: Any, parameters: list[Any],
+                              request_id: str | None = None) -> list[Any]:
+            given = {p.name: p.get_value() for p in parameters}
+            try:
+                return live._set(given, request_id)
+            except Exception as error:  # noqa: B902 - a failure is the client's status
+                live._status(f'cannot set parameters: {error}', request_id)
+                return []
 
-    def on_get_parameters(self, client: Any, param_names: list[str],
-                          request_id: str | None = None) -> list[Any]:
-        try:
-            return self.live._get(param_names)
-        except Exception as error:  # noqa: B902 - a failure is the client's status, not a crash
-            self.live._status(f'cannot get parameters: {error}', request_id)
-            return []
-
-    def on_set_parameters(self, client: Any, parameters: list[Any],
-                          request_id: str | None = None) -> list[Any]:
-        given = {p.name: p.get_value() for p in parameters}
-        try:
-            return self.live._set(given, request_id)
-        except Exception as error:  # noqa: B902 - a failure is the client's status, not a crash
-            self.live._status(f'cannot set parameters: {error}', request_id)
-            return []
+    return Listener()

@@ -10,7 +10,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Iterator, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -25,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from resonant_ctrl.bag import qos
 from resonant_ctrl.bag.qos import QosProfileData
+from resonant_ctrl.bag.recorder import Received, Take
 from resonant_ctrl.config import check_node_arguments
 from resonant_ctrl.config.node_args import rename_deprecated_arguments
 from resonant_ctrl.graph.transport import graph_transport
@@ -247,6 +248,30 @@ def diagnostics_timer(node: Node, period: float, publish: Callable[[], None]) ->
         collect_garbage(getattr(node, 'scheduling'))
         publish()
     node.create_timer(period, until_shutdown(node, tick))
+
+
+def message_source(subscription: Any) -> Take:
+    """
+    Return the message source of a raw subscription that no executor spins (the edge).
+
+    Each call takes up to ``limit`` queued messages (``take_message``, with the message info)
+    and yields them as :data:`resonant_ctrl.bag.recorder.Received` tuples (the recorder's and
+    the live view's way of taking a stream without a callback per message).
+    """
+    handle, msg_type = subscription.handle, subscription.msg_type
+
+    def take(limit: int) -> Iterator[Received]:
+        with handle:
+            take_message = handle.take_message
+            for _ in range(limit):
+                result = take_message(msg_type, True)
+                if result is None:
+                    return
+                data, info = result
+                gid = info['publisher_gid']
+                yield (data, info['received_timestamp'], info['source_timestamp'],
+                       gid['data'] if gid else b'', info['publication_sequence_number'])
+    return take
 
 
 class TakenSubscription:

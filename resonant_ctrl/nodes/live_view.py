@@ -48,7 +48,7 @@ from resonant_ctrl.live.topics import (
     EVENT, header_stamp_ns, LATCHED, LIVE_TOPICS, STREAM, TF_TOPICS, TF_TYPE)
 from resonant_ctrl.nodes.common import (
     declare_parameters, diagnostics_array, DIAGNOSTICS_QOS, message_class,
-    rclpy_qos, run_node, until_shutdown)
+    message_source, rclpy_qos, run_node, until_shutdown)
 from resonant_ctrl.params import LIVE_VIEW
 from sensor_msgs.msg import JointState
 
@@ -57,6 +57,8 @@ _PLOTTED = rclpy_qos(qos.QosProfileData(
     history=qos.HISTORY['keep_last'], depth=1000, reliability=qos.RELIABILITY['best_effort'],
     durability=qos.DURABILITY['volatile']))
 _QOS = {LATCHED: rclpy_qos(qos.DESIGNS), EVENT: DIAGNOSTICS_QOS}
+#: The most messages one stream gives at one tick (its queue holds no more).
+_TAKE_LIMIT = 1000
 
 
 class NodeParameters:
@@ -124,17 +126,11 @@ class _Stream:
         qos_profile = _QOS.get(kind) or (_PLOTTED if every else rclpy_qos(qos.SAMPLED))
         self.subscription = helper.create_subscription(
             message_class(type_name), self.topic, lambda _: None, qos_profile, raw=True)
+        self.source = message_source(self.subscription)
 
     def take(self) -> list[tuple[bytes, int]]:
         """Return what arrived since the last tick (the latest only, unless ``every``)."""
-        handle, msg_type = self.subscription.handle, self.subscription.msg_type
-        taken = []
-        with handle:
-            while True:
-                result = handle.take_message(msg_type, True)
-                if result is None:
-                    break
-                taken.append((result[0], result[1]['received_timestamp']))
+        taken = [(data, received) for data, received, *_ in self.source(_TAKE_LIMIT)]
         return taken if self.every or len(taken) < 2 else taken[-1:]
 
 

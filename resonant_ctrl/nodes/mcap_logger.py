@@ -38,7 +38,7 @@ import atexit
 import contextlib
 import threading
 import time
-from typing import Any, Iterator
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -47,13 +47,13 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from resonant_ctrl import __version__
 from resonant_ctrl.analysis.integrity import lockstep_plan, LockstepPlan
 from resonant_ctrl.bag.qos import compatible, offered_profile, recording_subscription
-from resonant_ctrl.bag.recorder import Received, RecordedTopic, Recorder, Take
+from resonant_ctrl.bag.recorder import RecordedTopic, Recorder, Take
 from resonant_ctrl.bag.schemas import SchemaNotFoundError
 from resonant_ctrl.bag.writer import BagWriteError, BagWriter
 from resonant_ctrl.config import ConfigError, RunConfig
 from resonant_ctrl.config.record import read_run_record, RUN_CONFIG_RECORD
 from resonant_ctrl.nodes.common import (
-    declare_parameters, DIAGNOSTICS_QOS, message_class, rclpy_qos, run_node)
+    declare_parameters, DIAGNOSTICS_QOS, message_class, message_source, rclpy_qos, run_node)
 from resonant_ctrl.params import MCAP_LOGGER
 from resonant_ctrl.scheduling import set_fifo
 
@@ -73,29 +73,6 @@ def planned_messages(config: RunConfig | None, namespace: str) -> LockstepPlan |
         return lockstep_plan(config, namespace)
     except (ConfigError, ValueError, KeyError, TypeError):
         return None
-
-
-def message_source(subscription: Any) -> Take:
-    """
-    Return the message source of a raw subscription that no executor spins (the edge).
-
-    Each call takes up to ``limit`` queued messages (``take_message``, with the message info)
-    and yields them as :data:`resonant_ctrl.bag.recorder.Received` tuples.
-    """
-    handle, msg_type = subscription.handle, subscription.msg_type
-
-    def take(limit: int) -> Iterator[Received]:
-        with handle:
-            take_message = handle.take_message
-            for _ in range(limit):
-                result = take_message(msg_type, True)
-                if result is None:
-                    return
-                data, info = result
-                gid = info['publisher_gid']
-                yield (data, info['received_timestamp'], info['source_timestamp'],
-                       gid['data'] if gid else b'', info['publication_sequence_number'])
-    return take
 
 
 class SubscriptionWaiter:
