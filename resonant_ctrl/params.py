@@ -18,7 +18,7 @@ from resonant_ctrl.controller.design import MAX_HARMONICS
 from resonant_ctrl.controller.discrete import ANTI_WINDUP_MODES
 from resonant_ctrl.controller.discretize import METHODS
 from resonant_ctrl.controller.friction import DEFAULT_FRICTION_VELOCITY, FRICTION_SHAPES
-from resonant_ctrl.controller.plant import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
+from resonant_ctrl.motor import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.omega0 import OMEGA0_MAX
 
 JOINTS = ('joint1', 'joint2', 'joint3')

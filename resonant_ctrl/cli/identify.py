@@ -66,8 +66,8 @@ def _design_figures(record: ExperimentRecord,
     if record.config is None:
         return {}
     from resonant_ctrl.controller.design import design_resonant
-    from resonant_ctrl.controller.plant import MotorPlant
     from resonant_ctrl.controller.robustness import design_robustness, loop_robustness
+    from resonant_ctrl.motor import MotorPlant
     from resonant_ctrl.omega0 import omega0_from_period, resolve_omega0
     import numpy as np
 

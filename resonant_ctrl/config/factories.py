@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from resonant_ctrl.controller.plant import MotorPlant
 from resonant_ctrl.identification.excitation import Excitation, EXPERIMENTS
 from resonant_ctrl.kinematics.arm import ArmGeometry
+from resonant_ctrl.motor import MotorPlant
 from resonant_ctrl.params import JOINTS, PATH_KINDS, SPEED_LAWS
 from resonant_ctrl.trajectory import (
     Circle, ConstantSpeed, CosineSpeed, Lemniscate, Lissajous12, PathTrajectory, PlaneEllipse,

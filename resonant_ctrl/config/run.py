@@ -32,9 +32,9 @@ from resonant_ctrl.config.files import (
     node_sections, overrides_document, parse_params, set_parameter)
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
 from resonant_ctrl.controller.friction import coulomb_voltages, DEFAULT_FRICTION_VELOCITY
-from resonant_ctrl.controller.plant import MotorPlant
 from resonant_ctrl.identification.excitation import Excitation
 from resonant_ctrl.kinematics.arm import ArmGeometry, Elbow, JointLimitError, UnreachableError
+from resonant_ctrl.motor import MotorPlant
 from resonant_ctrl.omega0 import resolve_omega0
 from resonant_ctrl.params import (
     command_indices, defaults, GRAPH_NODES, JOINTS, NODE_PARAMETERS, PATH_KIND_PARAMETERS,

@@ -18,10 +18,9 @@ from resonant_ctrl.controller.discrete import (
 from resonant_ctrl.controller.discretize import (
     DEFAULT_METHOD, DEFAULT_TS, DiscreteResonant, discretize, max_stable_sample_time, METHODS,
     nyquist_limit, sampled_loop_radius, Section)
-from resonant_ctrl.controller.plant import (
-    MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T)
 from resonant_ctrl.controller.robustness import (
     design_robustness, loop_robustness, Peak, Robustness)
+from resonant_ctrl.motor import MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.omega0 import omega0_from_period
 
 __all__ = [

@@ -22,8 +22,8 @@ from resonant_ctrl.controller.discrete import DiscreteController
 from resonant_ctrl.controller.discretize import discretize
 from resonant_ctrl.controller.friction import (
     DEFAULT_FRICTION_VELOCITY, feedforward, shape_function)
-from resonant_ctrl.controller.plant import MotorPlant
 from resonant_ctrl.controller.robustness import design_robustness, Robustness
+from resonant_ctrl.motor import MotorPlant
 
 
 @dataclass(frozen=True)

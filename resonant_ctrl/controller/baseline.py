@@ -25,7 +25,7 @@ import math
 from typing import Sequence, TYPE_CHECKING
 
 import numpy as np
-from resonant_ctrl.controller.plant import MotorPlant
+from resonant_ctrl.motor import MotorPlant
 from resonant_ctrl.validation import require_positive
 
 if TYPE_CHECKING:

@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from resonant_ctrl.controller.plant import MotorPlant
+from resonant_ctrl.motor import MotorPlant
 from resonant_ctrl.validation import require_finite, require_positive
 
 if TYPE_CHECKING:  # python-control is imported where it is used: nodes load faster

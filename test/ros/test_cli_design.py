@@ -74,8 +74,8 @@ def test_period_and_method_options():
 
 @pytest.mark.parametrize('args, message', [
     (['--lambda', '-0.1'], 'lambda must be > 0'),
-    (['--T', '0'], 'T must be > 0'),
-    (['--K', '0'], 'K must be non-zero'),
+    (['--T', '0'], 'T must be a finite number > 0 [s], got 0.0'),
+    (['--K', '0'], 'K must be a finite non-zero number [rad/(V s)]'),
     (['--omega0', '-1'], 'omega0 must be > 0'),
     (['--ts', '0.02'], 'too large for this design'),
     (['--lambda-factor', 'nan'], 'must be a finite number > 0'),

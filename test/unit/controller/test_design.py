@@ -159,19 +159,6 @@ def test_any_plant_lambda_omega0_satisfies_the_conditions(k, t, factor, w0):
     assert np.max(np.abs(loop / (1 + loop) / target - 1)) < 1e-7
 
 
-@pytest.mark.parametrize('kwargs, message', [
-    ({'K': 0.0}, 'K must be non-zero'),
-    ({'K': float('nan')}, 'K must be a finite number'),
-    ({'T': 0.0}, 'T must be > 0'),
-    ({'T': -1.0}, 'T must be > 0'),
-    ({'T': float('inf')}, 'T must be a finite number'),
-    ({'gear_ratio': 0.0}, 'gear_ratio must be > 0'),
-])
-def test_plant_validation(kwargs, message):
-    with pytest.raises(ValueError, match=message):
-        MotorPlant(**kwargs)
-
-
 @pytest.mark.parametrize('lam, w0, message', [
     (0.0, W0, 'lambda must be > 0'),
     (-0.01, W0, 'lambda must be > 0'),

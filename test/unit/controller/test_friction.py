@@ -10,9 +10,9 @@ from resonant_ctrl.config import load_run_config
 from resonant_ctrl.config.files import ConfigError
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
 from resonant_ctrl.controller.friction import coulomb_voltages, feedforward, smooth_sign
-from resonant_ctrl.controller.plant import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.controller.setpoints import SetpointBuffer
 from resonant_ctrl.loop.inputs import Cycle, LockstepPairing
+from resonant_ctrl.motor import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.sim.motor import MotorBank
 from resonant_ctrl.sim.rigid_body import RigidArmParameters
 from support import ROOT

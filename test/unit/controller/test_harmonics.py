@@ -9,7 +9,7 @@ import pytest
 from resonant_ctrl.config import bank_settings, load_run_config
 from resonant_ctrl.config.record import design_figures
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
-from resonant_ctrl.controller.plant import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
+from resonant_ctrl.motor import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.params import CONTROLLER, defaults, spec_table
 from support import ROOT
 from support.loops import close_loop
