@@ -52,9 +52,10 @@ def library() -> dict[str, float]:
     """Return µs per call of the controller library and of the hand-written floor."""
     design = design_resonant(MotorPlant(), 10 * PAPER_T, OMEGA0)
     controller = DiscreteController(discretize(design), 24.0)
-    bank = ControllerBank(BankSettings(
-        tuple(JointTuning(22.515, PAPER_T, n, 10 * PAPER_T, 24.0) for n in PAPER_GEAR_RATIOS),
-        OMEGA0, 1e-3, 'tustin_prewarp', 'back_calculation'))
+    joints = tuple(JointTuning(MotorPlant(gear_ratio=n), 10 * PAPER_T, 24.0)
+                   for n in PAPER_GEAR_RATIOS)
+    bank = ControllerBank(BankSettings(joints, OMEGA0, 1e-3, 'tustin_prewarp',
+                                       'back_calculation'))
     setpoint, measured = (0.1, 0.2, 0.3), (0.1001, 0.1999, 0.3002)
     b0, b1, b2, a1, a2 = 0.5, 0.1, 0.4, -1.9, 0.95
     state = [0.0, 0.0]
@@ -77,9 +78,8 @@ def library() -> dict[str, float]:
 
     per_h = {}
     for h in range(1, 6):  # H = 1, 2 parallel form; 3..5 the cascade (docs/design.md §6)
-        many = ControllerBank(BankSettings(
-            tuple(JointTuning(22.515, PAPER_T, n, 10 * PAPER_T, 24.0) for n in PAPER_GEAR_RATIOS),
-            OMEGA0, 1e-3, 'tustin_prewarp', 'back_calculation', h))
+        many = ControllerBank(BankSettings(joints, OMEGA0, 1e-3, 'tustin_prewarp',
+                                           'back_calculation', h))
         per_h[f'bank_h{h}'] = best_us(lambda: many.update(setpoint, measured))
     return {
         **per_h,

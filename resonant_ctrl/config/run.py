@@ -99,9 +99,8 @@ class ControllerConfig:
         """Return the :class:`BankSettings` of these motors (as modelled), ts and ω0 [rad/s]."""
         plants = self.models(plants)
         return BankSettings(
-            joints=tuple(JointTuning(K=p.K, T=p.T, gear_ratio=p.gear_ratio, lam=lam,
-                                     voltage_limit=limit, friction_voltage=friction,
-                                     friction_velocity=width)
+            joints=tuple(JointTuning(plant=p, lam=lam, voltage_limit=limit,
+                                     friction_voltage=friction, friction_velocity=width)
                          for p, lam, limit, friction, width in zip(
                              plants, self.lambdas, self.voltage_limits, self.friction_voltages,
                              self.friction_velocities)),

@@ -31,13 +31,24 @@ class JointTuning:
     """
     Plant and tuning of one joint.
 
-    ``friction_voltage``: the Coulomb estimate [V], 0 = off; ``friction_velocity``: this joint's
-    ``v_s`` [rad/s], 0 = the bank's :attr:`BankSettings.friction_velocity`.
+    Attributes
+    ----------
+    plant
+        The motor behind its gear as the controller models it (:class:`~resonant_ctrl.motor.
+        MotorPlant`: the design's ``K`` and ``T``; ``N`` turns joint errors into motor-angle
+        errors).
+    lam
+        The tuning time constant λ [s].
+    voltage_limit
+        The controller's output limit [V].
+    friction_voltage
+        The Coulomb estimate [V], 0 = off.
+    friction_velocity
+        This joint's ``v_s`` [rad/s], 0 = the bank's :attr:`BankSettings.friction_velocity`.
+
     """
 
-    K: float
-    T: float
-    gear_ratio: float
+    plant: MotorPlant
     lam: float
     voltage_limit: float
     friction_voltage: float = 0.0
@@ -106,8 +117,8 @@ class ControllerBank:
         self.controllers: list[DiscreteController] = []
         for index, joint in enumerate(settings.joints, start=1):
             try:
-                plant = MotorPlant(joint.K, joint.T, joint.gear_ratio)
-                design = design_resonant(plant, joint.lam, settings.omega0, settings.harmonics)
+                design = design_resonant(joint.plant, joint.lam, settings.omega0,
+                                         settings.harmonics)
                 discrete = discretize(design, settings.ts, settings.method)
                 controller = DiscreteController(discrete, joint.voltage_limit,
                                                 settings.anti_windup)
@@ -130,7 +141,7 @@ class ControllerBank:
             widths.append(own or width)
         self._shape = settings.friction_shape
         self._sign = shape_function(self._shape)
-        self._gears = [joint.gear_ratio for joint in settings.joints]
+        self._gears = [joint.plant.gear_ratio for joint in settings.joints]
         #: Coulomb friction estimate of each joint [V]; the feedforward is off when all are 0.
         self.friction_voltages = [joint.friction_voltage for joint in settings.joints]
         self.friction = any(self.friction_voltages)

@@ -160,10 +160,9 @@ class BaselineBank:
         self.controllers: list[DiscretePid] = []
         self._gears: list[float] = []
         for joint in settings.joints:
-            plant = MotorPlant(joint.K, joint.T, joint.gear_ratio)
-            gains = lambda_baseline(kind, plant, joint.lam)
+            gains = lambda_baseline(kind, joint.plant, joint.lam)
             self.controllers.append(DiscretePid(gains, settings.ts, joint.voltage_limit))
-            self._gears.append(joint.gear_ratio)
+            self._gears.append(joint.plant.gear_ratio)
         self.output = [0.0] * len(self.controllers)
 
     def update(self, setpoints: Sequence[float], positions: Sequence[float],

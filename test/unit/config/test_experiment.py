@@ -61,7 +61,7 @@ def test_the_design_model_is_the_controllers_not_the_simulators():
     assert (config.controller_plants[0].K, config.controller_plants[0].T) == (20.0, 0.0078)
     assert config.controller_plants[1] == config.plants[1]  # 0: the shared value
     joint = config.bank_settings().joints[0]
-    assert (joint.K, joint.T) == (20.0, 0.0078)
+    assert joint.plant == config.controller_plants[0]
 
 
 def test_a_retune_during_the_experiment_hands_over_with_the_excitation():

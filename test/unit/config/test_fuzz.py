@@ -179,7 +179,8 @@ def test_step_checked_rejects_errors_out_of_the_documented_range(error):
 
 def _bank(lam=0.056409, omega0=1.297, method='tustin_prewarp'):
     return ControllerBank(BankSettings(
-        tuple(JointTuning(22.515, 0.0056409, gear, lam, 24.0) for gear in (185.0, 632.0, 140.0)),
+        tuple(JointTuning(MotorPlant(22.515, 0.0056409, gear), lam, 24.0)
+              for gear in (185.0, 632.0, 140.0)),
         omega0, 1e-3, method, 'back_calculation'))
 
 

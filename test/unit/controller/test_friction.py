@@ -12,7 +12,7 @@ from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTun
 from resonant_ctrl.controller.friction import coulomb_voltages, feedforward, smooth_sign
 from resonant_ctrl.controller.setpoints import SetpointBuffer
 from resonant_ctrl.loop.inputs import Cycle, LockstepPairing
-from resonant_ctrl.motor import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
+from resonant_ctrl.motor import MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.sim.motor import MotorBank
 from resonant_ctrl.sim.rigid_body import RigidArmParameters
 from support import ROOT
@@ -24,7 +24,7 @@ VC = (0.075, 0.05, 0.02)
 
 def settings(friction=(0.0, 0.0, 0.0), width=0.002, lead=0.0, harmonics=1, limit=24.0):
     return BankSettings(
-        tuple(JointTuning(PAPER_K, PAPER_T, gear, 10 * PAPER_T, limit, vc)
+        tuple(JointTuning(MotorPlant(PAPER_K, PAPER_T, gear), 10 * PAPER_T, limit, vc)
               for gear, vc in zip(PAPER_GEAR_RATIOS, friction)),
         W0, TS, 'tustin_prewarp', 'back_calculation', harmonics, width, lead)
 

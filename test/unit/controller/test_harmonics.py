@@ -9,7 +9,7 @@ import pytest
 from resonant_ctrl.config import bank_settings, load_run_config
 from resonant_ctrl.config.record import design_figures
 from resonant_ctrl.controller.bank import BankSettings, ControllerBank, JointTuning
-from resonant_ctrl.motor import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
+from resonant_ctrl.motor import MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.params import CONTROLLER, defaults, spec_table
 from support import ROOT
 from support.loops import close_loop
@@ -20,7 +20,8 @@ TS = 1e-3
 
 def settings(harmonics=1, lam=10 * PAPER_T):
     return BankSettings(
-        tuple(JointTuning(PAPER_K, PAPER_T, gear, lam, 24.0) for gear in PAPER_GEAR_RATIOS),
+        tuple(JointTuning(MotorPlant(PAPER_K, PAPER_T, gear), lam, 24.0)
+              for gear in PAPER_GEAR_RATIOS),
         W0, TS, 'tustin_prewarp', 'back_calculation', harmonics)
 
 

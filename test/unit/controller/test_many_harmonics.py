@@ -330,7 +330,8 @@ def test_the_cascade_of_one_and_two_pairs_is_the_same_controller(designs, discre
 
 def settings(harmonics=1, lam=LAM):
     return BankSettings(
-        tuple(JointTuning(PAPER_K, PAPER_T, gear, lam, 24.0) for gear in PAPER_GEAR_RATIOS),
+        tuple(JointTuning(MotorPlant(PAPER_K, PAPER_T, gear), lam, 24.0)
+              for gear in PAPER_GEAR_RATIOS),
         W0, TS, 'tustin_prewarp', 'back_calculation', harmonics)
 
 
