@@ -167,8 +167,7 @@ class SimulatorConfig:
         :class:`~resonant_ctrl.sim.rigid_arm.RigidArmBank`.
         """
         motors = MotorBank([
-            MotorModel(gain=p.K, time_constant=p.T, gear_ratio=p.gear_ratio, ts=ts,
-                       voltage_limit=self.voltage_limit,
+            MotorModel(p, ts=ts, voltage_limit=self.voltage_limit,
                        encoder_counts_per_rev=self.encoder_counts_per_rev or None,
                        noise_std=self.noise_std, seed=self.seed + index)
             for index, p in enumerate(plants)])

@@ -1,17 +1,15 @@
 """
 Plant simulation: the joint drives, DC motors behind gears, sampled exactly (no rclpy).
 
-The rigid arm in MuJoCo is :mod:`resonant_ctrl.sim.rigid_arm` (imported on demand: it loads
-MuJoCo); its mass properties and gravity torques :mod:`resonant_ctrl.sim.rigid_body`.
+The motor itself is :class:`resonant_ctrl.motor.MotorPlant`; a :class:`MotorModel` drive holds
+one. The rigid arm in MuJoCo is :mod:`resonant_ctrl.sim.rigid_arm` (imported on demand: it
+loads MuJoCo); its mass properties and gravity torques :mod:`resonant_ctrl.sim.rigid_body`.
 """
 
 from resonant_ctrl.sim.motor import (
     JointDrives,
     MotorBank,
     MotorModel,
-    PAPER_GAIN,
-    PAPER_GEAR_RATIOS,
-    PAPER_TIME_CONSTANT,
     zoh_coefficients,
 )
 
@@ -19,8 +17,5 @@ __all__ = [
     'JointDrives',
     'MotorBank',
     'MotorModel',
-    'PAPER_GAIN',
-    'PAPER_GEAR_RATIOS',
-    'PAPER_TIME_CONSTANT',
     'zoh_coefficients',
 ]

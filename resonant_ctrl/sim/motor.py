@@ -12,7 +12,9 @@ discrete model is::
     theta[k+1] = theta[k] + T (1 - alpha) omega[k] + K (ts - T (1 - alpha)) u[k]
 
 The joint angle is ``theta / N``. ``1 - alpha`` and ``ts - T (1 - alpha)`` are computed with
-``expm1`` so they keep full relative precision.
+``expm1`` so they keep full relative precision. The motor itself (``K``, ``T``, ``N``) is a
+:class:`~resonant_ctrl.motor.MotorPlant`; a :class:`MotorModel` holds one with its sampling,
+amplifier and encoder.
 """
 
 from __future__ import annotations
@@ -22,12 +24,8 @@ import math
 from typing import Protocol, Sequence
 
 import numpy as np
-from resonant_ctrl import paper
+from resonant_ctrl.motor import MotorPlant, PAPER_GEAR_RATIOS
 from resonant_ctrl.validation import require_positive, require_real
-
-PAPER_GAIN = paper.K
-PAPER_TIME_CONSTANT = paper.T
-PAPER_GEAR_RATIOS = paper.GEAR_RATIOS
 
 # x**19 / 21! < 2e-20: enough terms of the series below for x < 1.
 _SERIES_TERMS = 18
@@ -103,19 +101,17 @@ class _DiscreteModel:
 @dataclass(frozen=True, eq=False)
 class MotorModel(_DiscreteModel):
     """
-    One joint drive: DC motor ``K / (s (T s + 1))`` behind a gear of ratio ``N``, sampled by ZOH.
+    One joint drive: a motor ``K / (s (T s + 1))`` behind its gear ``N``, sampled by ZOH.
 
-    The parameters are frozen and validated at construction (``MotorModel(**params)`` is the
-    validator); the state changes through :meth:`reset` and :meth:`step` only.
+    The parameters are frozen and validated at construction (``MotorModel(plant, **params)``
+    is the validator; the plant validates ``K``, ``T`` and ``N``); the state changes through
+    :meth:`reset` and :meth:`step` only.
 
     Parameters
     ----------
-    gain
-        Motor gain ``K`` [rad / (V s)], finite and non-zero.
-    time_constant
-        Motor time constant ``T`` [s], finite, ``> 0``.
-    gear_ratio
-        ``N = motor angle / joint angle``, finite, ``> 0``.
+    plant
+        The motor and its gear (:class:`~resonant_ctrl.motor.MotorPlant`); by default the
+        paper's motor with ``N = 1``.
     ts
         Sample time [s], finite, ``> 0``.
     voltage_limit
@@ -137,9 +133,7 @@ class MotorModel(_DiscreteModel):
 
     """
 
-    gain: float = PAPER_GAIN
-    time_constant: float = PAPER_TIME_CONSTANT
-    gear_ratio: float = 1.0
+    plant: MotorPlant = MotorPlant()
     ts: float = 1e-3
     voltage_limit: float = math.inf
     encoder_counts_per_rev: int | None = None
@@ -149,11 +143,9 @@ class MotorModel(_DiscreteModel):
 
     def __post_init__(self) -> None:
         """Validate the parameters, precompute the discrete model and reset the state."""
-        gain = require_real('gain', self.gain)
-        if gain == 0.0 or not math.isfinite(gain):
-            raise ValueError(f'gain must be finite and non-zero (rad/(V s)), got {self.gain!r}')
-        time_constant = require_positive('time_constant', self.time_constant, 's')
-        gear_ratio = require_positive('gear_ratio', self.gear_ratio, '')
+        plant = self.plant
+        if not isinstance(plant, MotorPlant):
+            raise ValueError(f'plant must be a MotorPlant (K, T, gear_ratio), got {plant!r}')
         ts = require_positive('ts', self.ts, 's')
         voltage_limit = require_real('voltage_limit', self.voltage_limit)
         if not voltage_limit > 0.0:
@@ -170,10 +162,9 @@ class MotorModel(_DiscreteModel):
         seed = self.seed
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f'seed must be a non-negative integer, got {seed!r}')
-        a12, a22, b1, b2 = zoh_coefficients(gain, time_constant, ts)
+        a12, a22, b1, b2 = zoh_coefficients(plant.K, plant.T, ts)
         values = {
-            'gain': gain, 'time_constant': time_constant, 'gear_ratio': gear_ratio, 'ts': ts,
-            'voltage_limit': voltage_limit, 'noise_std': noise_std,
+            'ts': ts, 'voltage_limit': voltage_limit, 'noise_std': noise_std,
             '_a12': a12, '_a22': a22, '_b1': b1, '_b2': b2,
             '_count_angle': None if counts is None else 2.0 * math.pi / counts,
             '_state': _MotorState(),
@@ -233,7 +224,8 @@ class MotorModel(_DiscreteModel):
             Joint velocity [rad/s].
 
         """
-        self.reset(self.gear_ratio * float(position), self.gear_ratio * float(velocity))
+        ratio = self.plant.gear_ratio
+        self.reset(ratio * float(position), ratio * float(velocity))
 
     def step(self, voltage: float) -> None:
         """
@@ -289,6 +281,7 @@ class MotorModel(_DiscreteModel):
             return
         total = 0.0
         state = self._state
+        plant = self.plant
         u = 0.0
         for duration, voltage in segments:
             if not duration >= 0.0:
@@ -297,7 +290,7 @@ class MotorModel(_DiscreteModel):
             total += duration
             if duration == 0.0:
                 continue
-            a12, a22, b1, b2 = zoh_coefficients(self.gain, self.time_constant, duration)
+            a12, a22, b1, b2 = zoh_coefficients(plant.K, plant.T, duration)
             omega = state.omega
             state.theta += a12 * omega + b1 * u
             state.omega = a22 * omega + b2 * u
@@ -358,17 +351,17 @@ class MotorModel(_DiscreteModel):
     @property
     def joint_position(self) -> float:
         """Joint angle ``theta / N``, the true value [rad]."""
-        return self._state.theta / self.gear_ratio
+        return self._state.theta / self.plant.gear_ratio
 
     @property
     def joint_velocity(self) -> float:
         """Joint velocity ``omega / N``, the true value [rad/s]."""
-        return self._state.omega / self.gear_ratio
+        return self._state.omega / self.plant.gear_ratio
 
     @property
     def measured_joint_position(self) -> float:
         """Measured motor angle divided by ``N`` [rad]."""
-        return self.measured_motor_angle / self.gear_ratio
+        return self.measured_motor_angle / self.plant.gear_ratio
 
     def _draw_noise(self) -> float:
         rng = self._state.rng
@@ -430,8 +423,7 @@ class MotorBank:
 
         """
         return cls([
-            MotorModel(gain=PAPER_GAIN, time_constant=PAPER_TIME_CONSTANT, gear_ratio=ratio,
-                       ts=ts, voltage_limit=voltage_limit,
+            MotorModel(MotorPlant(gear_ratio=ratio), ts=ts, voltage_limit=voltage_limit,
                        encoder_counts_per_rev=encoder_counts_per_rev, noise_std=noise_std,
                        seed=seed + index)
             for index, ratio in enumerate(PAPER_GEAR_RATIOS)

@@ -74,7 +74,7 @@ def rigid_arm_mjcf(arm: ArmGeometry, motors: Sequence[MotorModel],
     arm
         Link lengths (the joint limits are the IK's, not modelled as stops).
     motors
-        The three drives: ``gain`` K, ``time_constant`` T, ``gear_ratio`` N, ``ts``.
+        The three drives (their ``plant``'s K, T and N are used).
     body
         Masses, friction, gravity, rotor inertia and integration step; the defaults if omitted.
 
@@ -106,10 +106,10 @@ def rigid_arm_mjcf(arm: ArmGeometry, motors: Sequence[MotorModel],
     indent = '    '
     for index, (link, joint, inertia, offset, axis) in enumerate(
             zip(LINK_NAMES, JOINT_NAMES, inertias, offsets, JOINT_AXES)):
-        motor = motors[index]
+        plant = motors[index].plant
         rotor = body.rotor_inertia[index]
-        ratio2 = motor.gear_ratio * motor.gear_ratio
-        damping = ratio2 * rotor / motor.time_constant + body.viscous_friction[index]
+        ratio2 = plant.gear_ratio * plant.gear_ratio
+        damping = ratio2 * rotor / plant.T + body.viscous_friction[index]
         mass = inertia.mass if inertia.mass > 0.0 else MASS_FLOOR
         moments = [max(moment, INERTIA_FLOOR) for moment in inertia.inertia]
         lines += [
@@ -127,9 +127,8 @@ def rigid_arm_mjcf(arm: ArmGeometry, motors: Sequence[MotorModel],
         lines.append(f'{indent}</body>')
     lines += ['  </worldbody>', '  <actuator>']
     for index, joint in enumerate(JOINT_NAMES):
-        motor = motors[index]
-        torque_per_volt = (motor.gear_ratio * motor.gain * body.rotor_inertia[index]
-                           / motor.time_constant)
+        plant = motors[index].plant
+        torque_per_volt = plant.gear_ratio * plant.K * body.rotor_inertia[index] / plant.T
         lines.append(f'    <motor name="motor{index + 1}" joint="{joint}" '
                      f'gear="{_num(torque_per_volt)}"/>')
     lines += ['  </actuator>', '</mujoco>', '']
@@ -148,8 +147,8 @@ class RigidArmBank:
     Parameters
     ----------
     motors
-        The three drives (:class:`~resonant_ctrl.sim.MotorModel`: K, T, N, ts, voltage limit,
-        encoder, noise, seed); only their parameters are used.
+        The three drives (:class:`~resonant_ctrl.sim.MotorModel`: the plant's K, T and N, ts,
+        voltage limit, encoder, noise, seed); only their parameters are used.
     arm
         The arm's geometry.
     body
@@ -188,17 +187,16 @@ class RigidArmBank:
         self._qpos = self.data.qpos
         self._qvel = self.data.qvel
         self._ctrl = self.data.ctrl
-        self._ratios = tuple(motor.gear_ratio for motor in drives)
+        plants = tuple(motor.plant for motor in drives)
+        self._ratios = tuple(plant.gear_ratio for plant in plants)
         self._limits = tuple(motor.voltage_limit for motor in drives)
         self._count_angles = tuple(motor.count_angle for motor in drives)
         self._noise_std = tuple(motor.noise_std for motor in drives)
         rotor = self.body.rotor_inertia
         # The motor's own terms, in joint coordinates: torque per volt, damping, armature.
-        self._per_volt = tuple(m.gear_ratio * m.gain * j / m.time_constant
-                               for m, j in zip(drives, rotor))
-        self._damping = tuple(m.gear_ratio ** 2 * j / m.time_constant
-                              for m, j in zip(drives, rotor))
-        self._armature = tuple(m.gear_ratio ** 2 * j for m, j in zip(drives, rotor))
+        self._per_volt = tuple(p.gear_ratio * p.K * j / p.T for p, j in zip(plants, rotor))
+        self._damping = tuple(p.gear_ratio ** 2 * j / p.T for p, j in zip(plants, rotor))
+        self._armature = tuple(p.gear_ratio ** 2 * j for p, j in zip(plants, rotor))
         self._rngs: list[np.random.Generator | None] = [None, None, None]
         self._noise = [0.0, 0.0, 0.0]
         self._voltages = (0.0, 0.0, 0.0)

@@ -1,11 +1,13 @@
-"""Tests of the motor type of the package (resonant_ctrl.motor)."""
+"""Tests of the motor type that the controllers and the simulated drives hold."""
 
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+from resonant_ctrl.controller.bank import JointTuning
 from resonant_ctrl.motor import MotorPlant, PAPER_K, PAPER_T
+from resonant_ctrl.sim import MotorBank, MotorModel
 
 K_ALLOWED = 'K must be a finite non-zero number [rad/(V s)] (negative: a reversed motor), got '
 T_ALLOWED = 'T must be a finite number > 0 [s], got '
@@ -39,3 +41,11 @@ def test_the_plant_is_frozen_floats_with_the_papers_motor_by_default():
     assert plant.pole == -200.0
     with pytest.raises(dataclasses.FrozenInstanceError):
         plant.K = 1.0  # type: ignore[misc]
+
+
+def test_the_drives_and_the_joint_tuning_hold_the_plant_they_are_given():
+    plant = MotorPlant(gear_ratio=185.0)
+    assert MotorModel(plant).plant is plant
+    assert JointTuning(plant, 10 * PAPER_T, 24.0).plant is plant
+    assert [motor.plant for motor in MotorBank.paper().motors] == [
+        MotorPlant(gear_ratio=ratio) for ratio in (185.0, 632.0, 140.0)]

@@ -32,16 +32,16 @@ def record(excitation, motor, friction_voltage=0.0, substeps=1, tail=0.2):
             motor.step(u[k])
         return t, u, q
     h = TS / substeps
-    fine = MotorModel(gain=motor.gain, time_constant=motor.time_constant,
-                      gear_ratio=motor.gear_ratio, ts=h)
+    plant = motor.plant
+    fine = MotorModel(plant, ts=h)
     fine.reset(motor.motor_angle, motor.motor_speed)
     count = motor.count_angle
-    _, alpha, _, b2 = zoh_coefficients(motor.gain, motor.time_constant, h)
+    _, alpha, _, b2 = zoh_coefficients(plant.K, plant.T, h)
     for k in range(t.size):
         angle = fine.motor_angle
         if count is not None:
             angle = round(angle / count) * count
-        q[k] = angle / motor.gear_ratio
+        q[k] = angle / plant.gear_ratio
         for _ in range(substeps):
             stop = u[k] + alpha * fine.motor_speed / b2
             force = stop if abs(stop) <= friction_voltage else math.copysign(

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from resonant_ctrl.identification import (
     check_safety, chirp, EXPERIMENTS, prbs, predict_joint_motion, steps)
-from resonant_ctrl.sim import MotorModel, PAPER_GAIN, PAPER_GEAR_RATIOS, PAPER_TIME_CONSTANT
+from resonant_ctrl.motor import MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
+from resonant_ctrl.sim import MotorModel
 
 TS = 1e-3
-NOMINAL = {'gains': [PAPER_GAIN], 'time_constants': [PAPER_TIME_CONSTANT]}
+NOMINAL = {'gains': [PAPER_K], 'time_constants': [PAPER_T]}
 
 
 def test_registry_lists_the_three_signals():
@@ -56,21 +57,21 @@ def test_steps_alternate_and_cancel():
     assert u[80:130, 0].tolist() == [-2.0] * 50
     assert np.sum(u) == 0.0
     # On the linear model each cycle brings the joint back.
-    q = predict_joint_motion(u[:, 0], PAPER_GAIN, PAPER_TIME_CONSTANT, 185.0, TS)
+    q = predict_joint_motion(u[:, 0], PAPER_K, PAPER_T, 185.0, TS)
     assert abs(q[-1]) < 1e-12 * np.max(np.abs(q))
 
 
 def test_prediction_is_the_motor_model():
     _, u = chirp(3.0, 0.5, 30.0, 1.0).sample(TS)
-    motor = MotorModel(gear_ratio=632.0)
+    motor = MotorModel(MotorPlant(gear_ratio=632.0))
     expected = []
     for value in u[:, 0]:
         expected.append(motor.joint_position)
         motor.step(value)
     expected.append(motor.joint_position)
-    q = predict_joint_motion(u[:, 0], PAPER_GAIN, PAPER_TIME_CONSTANT, 632.0, TS)
+    q = predict_joint_motion(u[:, 0], PAPER_K, PAPER_T, 632.0, TS)
     np.testing.assert_allclose(q[:-1], expected, rtol=0, atol=1e-13)
-    assert q[-1] == pytest.approx(expected[-1] + PAPER_TIME_CONSTANT * motor.joint_velocity)
+    assert q[-1] == pytest.approx(expected[-1] + PAPER_T * motor.joint_velocity)
 
 
 def test_safety_accepts_a_safe_experiment_and_reports_the_excursion():
@@ -78,7 +79,7 @@ def test_safety_accepts_a_safe_experiment_and_reports_the_excursion():
     report = check_safety(signal, 24.0, [(-0.5, 0.5)], gear_ratios=[185.0], **NOMINAL)
     low, high = report.excursions[0]
     # A sine sweep from phase 0 moves the joint one way first: K A / (pi f0 N) at most.
-    bound = PAPER_GAIN * 2.0 / (math.pi * 0.5 * 185.0)
+    bound = PAPER_K * 2.0 / (math.pi * 0.5 * 185.0)
     assert low >= -1e-3 and 0.5 * bound < high <= bound
     assert report.peak_voltages[0] == pytest.approx(2.0, rel=1e-3)
 

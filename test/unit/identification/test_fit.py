@@ -8,12 +8,12 @@ from resonant_ctrl.config.factories import plants_from
 from resonant_ctrl.controller import design_resonant, discretize
 from resonant_ctrl.identification import (
     chirp, identify_joint, identify_joints, merged_settings, simulate_joint, steps)
+from resonant_ctrl.motor import MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.params import CONTROLLER
-from resonant_ctrl.sim import MotorBank, MotorModel, PAPER_GAIN, PAPER_GEAR_RATIOS
-from resonant_ctrl.sim import PAPER_TIME_CONSTANT
+from resonant_ctrl.sim import MotorBank, MotorModel
 
-K = PAPER_GAIN
-T = PAPER_TIME_CONSTANT
+K = PAPER_K
+T = PAPER_T
 COUNTS = 65536
 #: Coulomb friction of each joint [V]: the rigid arm's default (0.0748 V) and two others.
 FRICTION = (0.0748, 0.2, 0.04)
@@ -48,7 +48,7 @@ def test_quantised_record_with_friction_is_recovered_within_its_interval(recorde
     # (the joint reverses, stops against its friction and sticks between the steps).
     signal = steps(2.0, hold=0.05, rest=0.05, duration=3.0)
     for ratio, friction in zip(PAPER_GEAR_RATIOS, FRICTION):
-        motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+        motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
         t, u, q = recorder(signal, motor, friction_voltage=friction, substeps=10)
         result = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
         assert result.not_identified == {}
@@ -69,7 +69,7 @@ def test_chirp_with_friction_meets_the_targets(recorder):
     # up to one substep: the errors measured are -2.4e-4 (K), -3.5e-4 (T), -3.7e-3 (friction),
     # each inside its interval (half-widths 4.1e-4, 6.1e-4, 6.5e-3).
     ratio = PAPER_GEAR_RATIOS[0]
-    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
     t, u, q = recorder(chirp(2.0, f0=0.5, f1=40.0, duration=3.0), motor,
                        friction_voltage=FRICTION[0], substeps=10)
     result = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
@@ -99,7 +99,7 @@ def test_tiny_constant_voltage_is_not_identifiable(recorder):
     ratio = PAPER_GEAR_RATIOS[0]
     t = np.arange(2000) * 1e-3
     u = np.full(t.size, 0.05)
-    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
 
     class Constant:
         def sample(self, ts, tail):
@@ -108,7 +108,7 @@ def test_tiny_constant_voltage_is_not_identifiable(recorder):
     _, _, q = recorder(Constant(), motor, friction_voltage=FRICTION[0], substeps=5)
     stuck = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
     assert stuck.estimates == {} and 'hardly moved' in stuck.not_identified['T']
-    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
     _, _, q = recorder(Constant(), motor)
     creeping = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
     assert creeping.estimates == {}
@@ -119,11 +119,11 @@ def test_no_velocity_reversal_leaves_friction_unidentified(recorder):
     # Positive steps only: the joint never reverses, so Coulomb friction is a constant
     # voltage; it is fitted as a load offset and K, T stay exact to the encoder.
     ratio = PAPER_GEAR_RATIOS[2]
-    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
     signal = steps(2.0, hold=0.05, rest=0.05, duration=2.0)
     t, u, q = recorder(signal, motor)
     u_one_way = np.abs(u) + 0.5
-    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
     q = simulate_joint(u_one_way - FRICTION[2], K, T, ratio, 1e-3)
     counts = np.round(q * ratio / motor.count_angle) * motor.count_angle / ratio
     result = identify_joint(t, u_one_way, counts, ratio, resolution=resolution(ratio))
@@ -136,7 +136,7 @@ def test_no_velocity_reversal_leaves_friction_unidentified(recorder):
 
 def test_gravity_needs_a_range_of_angles(recorder):
     ratio = PAPER_GEAR_RATIOS[1]
-    motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+    motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
     t, u, q = recorder(steps(2.0, 0.05, 0.05, 2.0), motor)
     result = identify_joint(t, u, q, ratio, friction=False, load='gravity',
                             resolution=resolution(ratio))
@@ -165,7 +165,7 @@ def test_settings_round_trip_into_the_design(recorder):
     signal = steps(2.0, hold=0.05, rest=0.05, duration=3.0)
     results = []
     for index, (ratio, friction) in enumerate(zip(PAPER_GEAR_RATIOS, FRICTION)):
-        motor = MotorModel(gear_ratio=ratio, encoder_counts_per_rev=COUNTS)
+        motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
         t, u, q = recorder(signal, motor, friction_voltage=friction, substeps=10)
         results.append(identify_joint(t, u, q, ratio, joint=f'joint{index + 1}',
                                       resolution=resolution(ratio)))

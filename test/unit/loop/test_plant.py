@@ -2,14 +2,14 @@
 
 import pytest
 from resonant_ctrl.loop.plant import FINISHED, FUTURE, LockstepPlant, OUT_OF_ORDER, STEPPED
-from resonant_ctrl.sim.motor import MotorBank, MotorModel, PAPER_GAIN, PAPER_TIME_CONSTANT
+from resonant_ctrl.motor import MotorPlant
+from resonant_ctrl.sim.motor import MotorBank, MotorModel
 
 TS_NS = 1_000_000
 
 
 def motors():
-    return MotorBank([MotorModel(PAPER_GAIN, PAPER_TIME_CONSTANT, gear_ratio=1.0, ts=1e-3)
-                      for _ in range(3)])
+    return MotorBank([MotorModel(MotorPlant(gear_ratio=1.0), ts=1e-3) for _ in range(3)])
 
 
 def test_each_step_takes_the_command_stamped_like_its_state():

@@ -6,19 +6,17 @@ import math
 
 import numpy as np
 import pytest
+from resonant_ctrl.motor import MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.sim import (
     MotorBank,
     MotorModel,
-    PAPER_GAIN,
-    PAPER_GEAR_RATIOS,
-    PAPER_TIME_CONSTANT,
     zoh_coefficients,
 )
 from scipy.linalg import expm
 from scipy.signal import cont2discrete, dlsim
 
-K = PAPER_GAIN
-T = PAPER_TIME_CONSTANT
+K = PAPER_K
+T = PAPER_T
 
 
 def exact_step_response(k: int, ts: float) -> float:
@@ -51,7 +49,7 @@ def run(model: MotorModel, voltages) -> np.ndarray:
 def test_step_response_equals_the_continuous_response_at_the_samples():
     """A 1 V step sampled by ZOH is the exact continuous response at t = k ts."""
     ts = 1e-3
-    model = MotorModel(gear_ratio=185.0, ts=ts)
+    model = MotorModel(MotorPlant(gear_ratio=185.0), ts=ts)
     worst = 0.0
     for k in range(1, 3001):
         model.step(1.0)
@@ -141,7 +139,7 @@ def test_encoder_quantises_to_whole_counts():
     """The measured angle is a whole number of counts, within half a count of the truth."""
     counts = 1000
     count_angle = 2 * math.pi / counts
-    model = MotorModel(encoder_counts_per_rev=counts, gear_ratio=4.0)
+    model = MotorModel(MotorPlant(gear_ratio=4.0), encoder_counts_per_rev=counts)
     assert model.count_angle == pytest.approx(count_angle)
     measured, true = [], []
     for _ in range(400):
@@ -185,7 +183,7 @@ def test_noise_is_seeded_reproducible_and_has_the_requested_spread():
 
 def test_noise_free_measurement_is_the_true_angle():
     """Without noise or encoder the measurement is exact."""
-    model = MotorModel(gear_ratio=632.0)
+    model = MotorModel(MotorPlant(gear_ratio=632.0))
     model.reset_joint(position=0.25, velocity=-0.1)
     assert model.motor_angle == pytest.approx(0.25 * 632.0)
     assert model.motor_speed == pytest.approx(-0.1 * 632.0)
@@ -197,10 +195,12 @@ def test_noise_free_measurement_is_the_true_angle():
 def test_paper_bank_drives_three_joints_through_their_gears():
     """Each joint is its own motor behind its gear ratio; lengths are checked."""
     bank = MotorBank.paper(voltage_limit=24.0)
-    assert tuple(motor.gear_ratio for motor in bank.motors) == PAPER_GEAR_RATIOS
+    assert tuple(motor.plant for motor in bank.motors) == tuple(
+        MotorPlant(PAPER_K, PAPER_T, ratio) for ratio in PAPER_GEAR_RATIOS)
     assert bank.ts == 1e-3
     bank.reset_joints(positions=(0.1, -0.2, 0.3))
-    single = [MotorModel(gear_ratio=ratio, voltage_limit=24.0) for ratio in PAPER_GEAR_RATIOS]
+    single = [MotorModel(MotorPlant(gear_ratio=ratio), voltage_limit=24.0)
+              for ratio in PAPER_GEAR_RATIOS]
     for motor, position in zip(single, (0.1, -0.2, 0.3)):
         motor.reset_joint(position)
     for k in range(50):
@@ -230,14 +230,7 @@ def test_bank_noise_differs_between_joints():
 
 
 @pytest.mark.parametrize('kwargs, field_name', [
-    ({'gain': 0.0}, 'gain'),
-    ({'gain': float('nan')}, 'gain'),
-    ({'gain': math.inf}, 'gain'),
-    ({'time_constant': 0.0}, 'time_constant'),
-    ({'time_constant': -1e-3}, 'time_constant'),
-    ({'time_constant': float('nan')}, 'time_constant'),
-    ({'gear_ratio': 0.0}, 'gear_ratio'),
-    ({'gear_ratio': -185.0}, 'gear_ratio'),
+    ({'plant': 22.515}, 'plant'),
     ({'ts': 0.0}, 'ts'),
     ({'ts': -1e-3}, 'ts'),
     ({'ts': math.inf}, 'ts'),
@@ -254,6 +247,7 @@ def test_bank_noise_differs_between_joints():
 ])
 def test_invalid_parameters_are_rejected_with_the_field_and_range(kwargs, field_name):
     """Each bad parameter raises ValueError that starts with its name and states the range."""
+    # K, T and N are the plant's: test/unit/test_motor.py.
     with pytest.raises(ValueError) as info:
         MotorModel(**kwargs)
     message = str(info.value)
@@ -269,4 +263,4 @@ def test_reset_rejects_non_finite_state_and_parameters_are_frozen():
     with pytest.raises(ValueError, match='omega0'):
         model.reset(omega0=float('nan'))
     with pytest.raises(dataclasses.FrozenInstanceError):
-        model.gain = 1.0
+        model.plant = MotorPlant(K=1.0)

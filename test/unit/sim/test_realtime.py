@@ -17,15 +17,16 @@ import pytest
 from resonant_ctrl.config.run import load_run_config
 from resonant_ctrl.controller.setpoints import SetpointBuffer
 from resonant_ctrl.loop.plant import WallClockPlant
+from resonant_ctrl.motor import MotorPlant, PAPER_K, PAPER_T
 from resonant_ctrl.scheduling import is_user_data_receiver, parse_cpus, select_threads
-from resonant_ctrl.sim.motor import MotorBank, MotorModel, PAPER_GAIN, PAPER_TIME_CONSTANT
+from resonant_ctrl.sim.motor import MotorBank, MotorModel
 from support import ROOT
 
 MS = 1_000_000
 T0 = 1_797_000_000_123_456_789  # a wall-clock instant, not on the grid
 
 
-def exact_motor(theta, omega, u, t, K=PAPER_GAIN, T=PAPER_TIME_CONSTANT):
+def exact_motor(theta, omega, u, t, K=PAPER_K, T=PAPER_T):
     """Solve theta' = omega, T omega' = K u - omega in closed form over t seconds."""
     decay = math.exp(-t / T)
     omega_t = K * u + (omega - K * u) * decay
@@ -37,7 +38,7 @@ def exact_motor(theta, omega, u, t, K=PAPER_GAIN, T=PAPER_TIME_CONSTANT):
 
 
 def test_a_voltage_change_inside_a_sample_matches_the_closed_form():
-    motor = MotorModel(gear_ratio=1.0, ts=1e-3)
+    motor = MotorModel(MotorPlant(gear_ratio=1.0), ts=1e-3)
     motor.reset(0.3, 5.0)
     motor.step_segments([(0.37e-3, 2.0), (0.63e-3, -7.5)])
     theta, omega = exact_motor(0.3, 5.0, 2.0, 0.37e-3)
@@ -48,7 +49,7 @@ def test_a_voltage_change_inside_a_sample_matches_the_closed_form():
 
 
 def test_one_segment_is_the_sample_bit_for_bit_and_bad_segments_are_refused():
-    a, b = MotorModel(gear_ratio=3.0), MotorModel(gear_ratio=3.0)
+    a, b = MotorModel(MotorPlant(gear_ratio=3.0)), MotorModel(MotorPlant(gear_ratio=3.0))
     for k in range(50):
         a.step(math.sin(k))
         b.step_segments([(1e-3, math.sin(k))])

@@ -70,13 +70,13 @@ def rk4_bound(motors, voltages, start, substep):
     positions = []
     for u in voltages:
         for joint, motor in enumerate(motors.motors):
-            decay = -math.expm1(-motor.ts / motor.time_constant)
-            integral[joint] += abs(motor.motor_speed - motor.gain * u[joint]) * (
-                motor.time_constant * decay)
+            plant = motor.plant
+            decay = -math.expm1(-motor.ts / plant.T)
+            integral[joint] += abs(motor.motor_speed - plant.K * u[joint]) * (plant.T * decay)
         motors.step(u)
         positions.append(motors.joint_positions)
-    ratios = np.array([motor.gear_ratio for motor in motors.motors])
-    x = substep / motors.motors[0].time_constant
+    ratios = np.array([motor.plant.gear_ratio for motor in motors.motors])
+    x = substep / motors.motors[0].plant.T
     steps = len(voltages) * round(motors.ts / substep)
     rounding = 2 * steps * 2.2e-16 * (np.max(np.abs(positions), axis=0) + 1.0)
     return 2.0 * (x ** 4 / 120.0) * integral / ratios * 1.05 + rounding + 1e-12, positions
