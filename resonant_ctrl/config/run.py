@@ -186,9 +186,7 @@ class SimulatorConfig:
         exactly (:func:`~resonant_ctrl.controller.friction.coulomb_voltages` with
         ``rigid.rotor_inertia``): the estimate of a perfectly identified arm.
         """
-        return coulomb_voltages(self.rigid.coulomb_friction, [p.K for p in plants],
-                                [p.T for p in plants], [p.gear_ratio for p in plants],
-                                self.rigid.rotor_inertia)
+        return coulomb_voltages(self.rigid.coulomb_friction, plants, self.rigid.rotor_inertia)
 
     def start_positions(self, trajectory: RunTrajectory, arm: ArmGeometry,
                         elbow: Elbow) -> list[float]:

@@ -41,7 +41,10 @@ No rclpy here.
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from typing import Callable, Sequence, TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from resonant_ctrl.motor import MotorPlant
 
 __all__ = ['coulomb_voltages', 'DEFAULT_FRICTION_VELOCITY', 'feedforward', 'FRICTION_SHAPES',
            'saturated_linear', 'shape_function', 'smooth_sign', 'soft_friction_parameters']
@@ -124,8 +127,7 @@ def feedforward(voltages: Sequence[float], velocities: Sequence[float],
     return [v * f(w / s) if v else 0.0 for v, w, s in zip(voltages, velocities, widths)]
 
 
-def coulomb_voltages(torques: Sequence[float], gains: Sequence[float],
-                     time_constants: Sequence[float], gear_ratios: Sequence[float],
+def coulomb_voltages(torques: Sequence[float], plants: Sequence[MotorPlant],
                      rotor_inertias: Sequence[float]) -> tuple[float, ...]:
     """
     Return the motor voltages that balance Coulomb friction torques at the joints [V].
@@ -137,8 +139,8 @@ def coulomb_voltages(torques: Sequence[float], gains: Sequence[float],
     ----------
     torques
         Coulomb friction torque at each joint [N m], >= 0.
-    gains, time_constants, gear_ratios
-        The motor models ``K`` [rad/(V s)], ``T`` [s] and ``N``.
+    plants
+        The motors, ``K`` [rad/(V s)], ``T`` [s] and ``N``.
     rotor_inertias
         Rotor inertias ``J_m`` [kg m^2], > 0.
 
@@ -149,12 +151,11 @@ def coulomb_voltages(torques: Sequence[float], gains: Sequence[float],
 
     """
     out = []
-    for index, (tau, k, t, n, j) in enumerate(zip(torques, gains, time_constants, gear_ratios,
-                                                  rotor_inertias), start=1):
+    for index, (tau, plant, j) in enumerate(zip(torques, plants, rotor_inertias), start=1):
         if not (math.isfinite(tau) and tau >= 0.0):
             raise ValueError(f'joint{index}: Coulomb friction must be finite and >= 0 N m, '
                              f'got {tau!r}')
-        per_volt = n * k * j / t
+        per_volt = plant.gear_ratio * plant.K * j / plant.T
         if not (math.isfinite(per_volt) and per_volt > 0.0):
             raise ValueError(f'joint{index}: the torque per volt N K J_m / T must be finite '
                              f'and > 0, got {per_volt!r}')

@@ -85,13 +85,12 @@ def test_lead_takes_the_sign_of_the_velocity_ahead():
 
 def test_coulomb_voltages_of_the_default_rigid_arm():
     body = RigidArmParameters()
-    volts = coulomb_voltages(body.coulomb_friction, [PAPER_K] * 3, [PAPER_T] * 3,
-                             PAPER_GEAR_RATIOS, body.rotor_inertia)
+    plants = [MotorPlant(PAPER_K, PAPER_T, gear) for gear in PAPER_GEAR_RATIOS]
+    volts = coulomb_voltages(body.coulomb_friction, plants, body.rotor_inertia)
     # 4 mN m at each motor shaft over K J_m / T.
     assert volts == pytest.approx([4e-3 * PAPER_T / (PAPER_K * 1.34e-5)] * 3, rel=1e-12)
     with pytest.raises(ValueError, match='joint2: Coulomb friction must be finite and >= 0'):
-        coulomb_voltages((0.1, -1.0, 0.1), [PAPER_K] * 3, [PAPER_T] * 3, PAPER_GEAR_RATIOS,
-                         body.rotor_inertia)
+        coulomb_voltages((0.1, -1.0, 0.1), plants, body.rotor_inertia)
 
 
 def test_retuning_with_a_new_estimate_is_bumpless():
