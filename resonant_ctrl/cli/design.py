@@ -102,15 +102,15 @@ def _resolve(args: argparse.Namespace) -> _Choice:
     index = JOINTS.index(args.joint)
     if args.preset:
         preset = PRESETS[args.preset]
-        k, t, factor, omega0 = preset.K, preset.T, preset.lambda_factor, preset.omega0
-        lam = factor * t
+        base, factor, omega0 = preset.plant, preset.lambda_factor, preset.omega0
+        lam = factor * base.T
     else:
-        k, t = run.controller_plants[index].K, run.controller_plants[index].T
+        base = run.controller_plants[index]
         lam, omega0 = run.controller.lambdas[index], run.omega0
-        factor = lam / t
-    k = args.K if args.K is not None else k
-    t = args.T if args.T is not None else t
-    plant = MotorPlant(K=k, T=t)
+        factor = lam / base.T
+    # The design is on the motor side: N = 1.
+    plant = MotorPlant(K=base.K if args.K is None else args.K,
+                       T=base.T if args.T is None else args.T)
     if args.lam is not None:
         lam = args.lam
     else:

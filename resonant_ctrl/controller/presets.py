@@ -16,21 +16,21 @@ from dataclasses import dataclass
 import math
 
 from resonant_ctrl import paper
+from resonant_ctrl.motor import MotorPlant
 
 
 @dataclass(frozen=True)
 class DesignPreset:
-    """Plant and tuning of a named design."""
+    """Plant (``N = 1``: the design is on the motor side) and tuning of a named design."""
 
-    K: float
-    T: float
+    plant: MotorPlant
     lambda_factor: float
     omega0: float
 
 
 PRESETS: dict[str, DesignPreset] = {
-    'paper': DesignPreset(paper.K, paper.T, paper.LAMBDA_FACTOR,
+    'paper': DesignPreset(MotorPlant(paper.K, paper.T), paper.LAMBDA_FACTOR,
                           math.sqrt(paper.OMEGA0_SQUARED)),
-    'paper-printed': DesignPreset(paper.K, 3.2 / paper.PRINTED_LAG_POLE, paper.LAMBDA_FACTOR,
-                                  math.sqrt(paper.OMEGA0_SQUARED)),
+    'paper-printed': DesignPreset(MotorPlant(paper.K, 3.2 / paper.PRINTED_LAG_POLE),
+                                  paper.LAMBDA_FACTOR, math.sqrt(paper.OMEGA0_SQUARED)),
 }

@@ -123,8 +123,8 @@ def sig4(x):
 
 def test_printed_eq9_and_eq10_follow_from_paper_printed_preset():
     preset = PRESETS['paper-printed']
-    plant = MotorPlant(preset.K, preset.T)
-    design = design_resonant(plant, preset.lambda_factor * preset.T, preset.omega0)
+    plant = preset.plant
+    design = design_resonant(plant, preset.lambda_factor * plant.T, preset.omega0)
     zeros = sorted(-design.zeros.real)
     assert [sig4(z) for z in zeros] == [sig4(z) for z in (15.620, 27.620, 39.455, 183.161)]
     assert sig4(design.gain) == sig4(29.368)
