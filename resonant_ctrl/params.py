@@ -410,7 +410,7 @@ IK = [MODE, FRAME] + ARM + TIP_PATH + [JOINT_NAMES_PARAM] + [
 #: ties the two).
 EXPERIMENTS = ('none', 'chirp', 'prbs', 'steps')
 EXPERIMENT = [
-    ParamSpec('experiment', 'none', 'identification experiment: this excitation (volts) is '
+    ParamSpec('experiment.kind', 'none', 'identification experiment: this excitation (volts) is '
               "added to the controllers' outputs, before their saturation, while they keep "
               'tracking (resonant-ctrl run --experiment; docs/identification.md); none = a '
               'tracking run', choices=EXPERIMENTS, read_only=True),

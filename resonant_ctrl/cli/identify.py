@@ -33,9 +33,12 @@ from pathlib import Path
 import sys
 from typing import Any
 
+import numpy as np
+
 from resonant_ctrl.analysis.experiment import ExperimentRecord, read_record
 from resonant_ctrl.bag.reader import BagReadError, MissingTopicsError
-from resonant_ctrl.identification.fit import identify_joints, JointIdentification, LOADS
+from resonant_ctrl.identification.fit import (
+    FRICTIONS, identify_joints, JointIdentification, LOADS, shared_settings)
 from resonant_ctrl.params import JOINTS
 
 
@@ -50,8 +53,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument('--load', choices=LOADS, default='none',
                         help='fit a load besides the friction: constant (an offset voltage) '
                              'or gravity (offset + cos q + sin q); default none')
-    parser.add_argument('--no-friction', action='store_true',
-                        help='fit no Coulomb friction (a frictionless motor)')
+    parser.add_argument('--friction', choices=FRICTIONS, default='coulomb',
+                        help='the friction model: coulomb (with sticking; default), soft '
+                             '(the Coulomb limit reached over a width v_th of qdot + lead '
+                             'qddot, as the frictionloss of MuJoCo; gives the lead and widths '
+                             'of the friction_shape: linear feedforward) or none')
+    parser.add_argument('--no-friction', dest='friction', action='store_const', const='none',
+                        help='the same as --friction none')
+    parser.add_argument('--coupling', action='store_true',
+                        help='the model of each joint also takes the recorded motion of the '
+                             'others (accelerations, velocity products, the change of its '
+                             'inertia): for an arm with links')
     parser.add_argument('--write', type=Path, default=None, metavar='FILE',
                         help='write the run configuration with the identified values (a '
                              'params file for --config)')
@@ -69,7 +81,6 @@ def _design_figures(record: ExperimentRecord,
     from resonant_ctrl.controller.robustness import design_robustness, loop_robustness
     from resonant_ctrl.motor import MotorPlant
     from resonant_ctrl.omega0 import omega0_from_period, resolve_omega0
-    import numpy as np
 
     values = record.config.values('controller')
     omega0 = resolve_omega0(values['omega0'], omega0_from_period(record.config.period))
@@ -97,13 +108,34 @@ def _written(record: ExperimentRecord, results: tuple[JointIdentification, ...]
                             if record.config is not None else {})
     from resonant_ctrl.config.files import set_parameter
     # The configuration runs the arm, not the experiment again.
-    set_parameter(data, '/**/controller', 'experiment', 'none')
+    set_parameter(data, '/**/controller', 'experiment.kind', 'none')
     for joint, result in zip(JOINTS, results):
         for name, value in result.settings().items():
             parameter = name.split('.', 1)[1]
             set_parameter(data, '/**/controller', f'{joint}.{_WRITTEN.get(parameter, parameter)}',
                           float(value))
+    for name, shared in shared_settings(results).items():
+        set_parameter(data, '/**/controller', name, shared)
     return data
+
+
+#: Settling after an excitation before the soft friction's shape is fitted [s].
+_SETTLE = 0.2
+
+
+def _shape_window(record: ExperimentRecord) -> tuple[int, int] | None:
+    """
+    Return the samples where a soft friction's shape is fitted: the tracking after the experiment.
+
+    The feedforward serves tracking runs, whose joints reverse slowly; an excitation's fast
+    reversals pass the friction's narrow linear range within a fraction of a sample and bias
+    its width. A record without an experiment (or too short a tracking stretch) is used whole.
+    """
+    if record.config is None or record.config.excitation is None:
+        return None
+    end = record.config.excitation_start + record.config.excitation.duration + _SETTLE
+    first = int(np.searchsorted(record.time - record.time[0], end))
+    return (first, len(record.time)) if len(record.time) - first >= 500 else None
 
 
 #: The controller's parameter of each identified quantity: the design's model of the motor,
@@ -118,9 +150,11 @@ def run(args: argparse.Namespace) -> int:
     except (BagReadError, MissingTopicsError, ValueError) as error:
         print(f'resonant-ctrl identify: error: {error}', file=sys.stderr)
         return 2
+    window = _shape_window(record) if args.friction == 'soft' else None
     results = identify_joints(record.time, record.voltages, record.positions,
                               record.gear_ratios, joints=list(JOINTS),
-                              friction=not args.no_friction, load=args.load)
+                              friction=args.friction, load=args.load, coupling=args.coupling,
+                              shape_window=window)
     figures = _design_figures(record, results)
     if args.json:
         print(json.dumps({
@@ -131,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
                                      'unit': e.unit} for name, e in r.estimates.items()},
                 'not_identified': dict(r.not_identified), 'residual_rms': r.residual_rms,
                 'notes': list(r.notes), 'design': figures.get(joint)}
-                for joint, r in zip(JOINTS, results)}}, indent=1))
+                for joint, r in zip(JOINTS, results)},
+            'shared': shared_settings(results)}, indent=1))
     else:
         print(f'{args.bag}: {record.mode}, {len(record.time)} samples'
               + (f' ({record.skipped} left out: not on the longest stretch of the grid)'
@@ -144,6 +179,12 @@ def run(args: argparse.Namespace) -> int:
                 print(f'  design with λ = {f["lambda"]:g} s, ω0 = {f["omega0"]:.5g} rad/s: '
                       f'Ms = {f["Ms"]:.4f}; over the intervals of K and T: Ms <= '
                       f'{f["Ms_worst"]:.4f}')
+        shared = shared_settings(results)
+        if shared:
+            print('feedforward: ' + ', '.join(f'{name} {value:.6g}' if isinstance(value, float)
+                                              else f'{name} {value}'
+                                              for name, value in shared.items())
+                  + " (the joints' mean lead plus one sample)")
     if args.write is not None:
         import yaml
         args.write.parent.mkdir(parents=True, exist_ok=True)

@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             overrides = parse_overrides(args.param)
             if args.experiment is not None:
-                overrides.setdefault('controller', {})['experiment'] = args.experiment
+                overrides.setdefault('controller', {})['experiment.kind'] = args.experiment
             plan = plan_graph(config, Path(work), args.mode, args.loops, args.bag,
                               args.domain_id, overrides=overrides,
                               namespace=args.namespace, skip=tuple(args.skip),

@@ -135,7 +135,7 @@ def excitation_from(values: Mapping[str, Any]) -> Excitation | None:
         If an amplitude is not below its joint's ``voltage_limit`` (the message names both).
 
     """
-    name = values['experiment']
+    name = values['experiment.kind']
     if name == 'none':
         return None
     amplitudes = [float(a) for a in values['experiment.amplitude']]

@@ -56,21 +56,34 @@ from typing import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from resonant_ctrl.identification.coupling import chain_regressors
 from resonant_ctrl.sim.motor import zoh_coefficients
 from resonant_ctrl.validation import require_positive
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 from scipy.stats import t as student_t
 
-__all__ = ['Estimate', 'identify_joint', 'identify_joints', 'JointIdentification', 'LOADS',
-           'merged_settings', 'simulate_joint']
+__all__ = ['COUPLING_PREFIX', 'Estimate', 'FRICTIONS', 'identify_joint', 'identify_joints',
+           'JointIdentification', 'LOADS', 'merged_settings', 'shared_settings',
+           'simulate_joint', 'simulate_soft_joint']
 
 #: Load models: none, a constant equivalent voltage, or gravity ``c0 + c1 cos q + c2 sin q``.
 LOADS = ('none', 'constant', 'gravity')
 
+#: Friction models: none, Coulomb with sticking, or a soft friction (Coulomb's limit reached
+#: over a width ``v_th`` of ``qdot + lead qddot``: the shape of the feedforward
+#: ``friction_shape: linear``, :mod:`resonant_ctrl.controller.friction`).
+FRICTIONS = ('none', 'coulomb', 'soft')
+
+#: Prefix of the estimates of the coupling inputs' coefficients.
+COUPLING_PREFIX = 'coupling.'
+
+#: Sub-steps per sample of the soft friction's simulation (its regime is chosen at each).
+SOFT_SUBSTEPS = 4
+
 #: Units of the identified quantities.
 UNITS = {'K': 'rad/(V s)', 'T': 's', 'friction_voltage': 'V', 'load_offset': 'V',
-         'load_cos': 'V', 'load_sin': 'V'}
+         'load_cos': 'V', 'load_sin': 'V', 'friction_lead': 's', 'friction_velocity': 'rad/s'}
 
 #: Fewest encoder counts the joint must travel for anything to be identified.
 MIN_COUNTS = 20
@@ -197,7 +210,15 @@ class JointIdentification:
         if 'friction_voltage' in self.estimates:
             out[f'{self.joint}.friction_voltage'] = max(
                 0.0, self.estimates['friction_voltage'].value)
+        if self.soft:
+            out[f'{self.joint}.friction_velocity'] = self.estimates['friction_velocity'].value
         return out
+
+    @property
+    def soft(self) -> bool:
+        """Return whether a soft friction's ``V_c``, lead and ``v_th`` were all identified."""
+        return all(name in self.estimates
+                   for name in ('friction_voltage', 'friction_lead', 'friction_velocity'))
 
     def summary(self) -> str:
         """Return a few lines for a log or a terminal."""
@@ -218,6 +239,23 @@ def merged_settings(results: Sequence[JointIdentification]) -> dict[str, float]:
     for result in results:
         out.update(result.settings())
     return out
+
+
+def shared_settings(results: Sequence[JointIdentification]) -> dict[str, float | str]:
+    """
+    Return the controller settings that all joints share: the soft friction's feedforward.
+
+    When every joint with a friction estimate has a soft friction identified:
+    ``friction_shape: linear`` and ``friction_lead`` = the joints' mean lead plus one sample
+    (the feedforward's setpoint velocity is a backward difference, half a sample late, and its
+    voltage is held over the next sample: :mod:`resonant_ctrl.controller.friction`). Else
+    nothing (the feedforward keeps its ``tanh`` shape).
+    """
+    with_friction = [r for r in results if 'friction_voltage' in r.estimates]
+    if not with_friction or not all(r.soft for r in with_friction):
+        return {}
+    lead = sum(r.estimates['friction_lead'].value for r in with_friction) / len(with_friction)
+    return {'friction_shape': 'linear', 'friction_lead': lead + with_friction[0].ts}
 
 
 def simulate_joint(voltage: ArrayLike, gain: float, time_constant: float, gear_ratio: float,
@@ -315,6 +353,133 @@ def _simulate(u: NDArray[np.float64], gain: float, time_constant: float, vc: flo
     return np.array(out_list)
 
 
+def simulate_soft_joint(voltage: ArrayLike, gain: float, time_constant: float,
+                        gear_ratio: float, ts: float, friction_voltage: float,
+                        friction_lead: float, friction_velocity: float,
+                        load: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                        position: float = 0.0, velocity: float = 0.0) -> NDArray[np.float64]:
+    """
+    Return the joint angles ``q_k`` of the model with a soft friction [rad].
+
+    The friction voltage is ``V_c sat((qdot + lead qddot) / v_th)``: MuJoCo's ``frictionloss``
+    and any friction whose force is a stiff but finite function of the velocity near zero
+    (:mod:`resonant_ctrl.controller.friction`). The acceleration it depends on is solved
+    implicitly (the friction is a monotone function of it); the regime is chosen at each of
+    :data:`SOFT_SUBSTEPS` sub-steps of a sample and integrated exactly within it.
+
+    Parameters
+    ----------
+    voltage, gain, time_constant, gear_ratio, ts, load, position, velocity
+        As :func:`simulate_joint`.
+    friction_voltage
+        ``V_c`` [V], >= 0.
+    friction_lead
+        ``lead`` [s], >= 0.
+    friction_velocity
+        ``v_th`` at the joint [rad/s], > 0.
+
+    """
+    u = np.asarray(voltage, dtype=float).reshape(-1)
+    require_positive('friction_velocity', friction_velocity, 'rad/s')
+    theta = _simulate_soft(u, gain, time_constant, friction_voltage, friction_lead,
+                           gear_ratio * friction_velocity, load, gear_ratio,
+                           gear_ratio * position, gear_ratio * velocity, ts)
+    return theta / gear_ratio
+
+
+def _simulate_soft(u: NDArray[np.float64], gain: float, time_constant: float, vc: float,
+                   lead: float, width: float, load: tuple[float, float, float], ratio: float,
+                   theta0: float, omega0: float, ts: float) -> NDArray[np.float64]:
+    """
+    Return the motor angles of the soft-friction model (``width``: ``v_th`` at the motor).
+
+    Within ``|omega + lead omega'| < width`` the model ``T omega' + omega = K (u - V_c (omega
+    + lead omega') / width)`` is first order with gain ``K / (1 + kappa)`` and time constant
+    ``(T + kappa lead) / (1 + kappa)``, ``kappa = K V_c / width``; outside, the friction is
+    ``+-V_c``.
+    """
+    g0, gc, gs = load
+    h = ts / SOFT_SUBSTEPS
+    kappa = gain * vc / width
+    stiff = time_constant + kappa * lead
+    linear_tau = stiff / (1.0 + kappa)
+    decay_linear, decay_free = math.exp(-h / linear_tau), math.exp(-h / time_constant)
+    gain_linear = gain / (1.0 + kappa)
+    rise_linear = linear_tau * (1.0 - decay_linear)
+    rise_free = time_constant * (1.0 - decay_free)
+    n = u.size
+    out = [0.0] * n
+    values = u.tolist()
+    theta, omega = float(theta0), float(omega0)
+    inv_ratio, inv_width = 1.0 / ratio, 1.0 / width
+    gravity = gc != 0.0 or gs != 0.0
+    cos, sin = math.cos, math.sin
+    for k in range(n):
+        out[k] = theta
+        v = values[k] - g0
+        if gravity:
+            q = theta * inv_ratio
+            v -= gc * cos(q) + gs * sin(q)
+        drive = gain * v
+        for _ in range(SOFT_SUBSTEPS):
+            x = (omega + lead * (drive - (1.0 + kappa) * omega) / stiff) * inv_width
+            if -1.0 <= x <= 1.0:
+                w = gain_linear * v
+                theta += w * h + (omega - w) * rise_linear
+                omega = w + (omega - w) * decay_linear
+            else:
+                w = drive - gain * vc if x > 0.0 else drive + gain * vc
+                theta += w * h + (omega - w) * rise_free
+                omega = w + (omega - w) * decay_free
+    return np.array(out)
+
+
+def _fit_soft_shape(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: float, ts: float,
+                    gain: float, time_constant: float, vc: float,
+                    load: tuple[float, float, float], window: tuple[int, int],
+                    guess: tuple[float, float],
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
+    """
+    Fit the soft friction's lead and ``v_th`` (joint side) with the rest of the model fixed.
+
+    Over ``window`` (sample indices), with its own initial angle and speed, from a few starts
+    (``guess``, the fit over the whole record, and a grid: the cost has local minima); return
+    ``(lead, v_th)``, their covariance, the residual RMS
+    [rad] and the correlation length of the residual [samples].
+    """
+    a, b = window
+    segment, measured = u[a:b], theta[a:b]
+    speed = float(np.sqrt(np.mean(np.diff(measured) ** 2))) / ts / ratio
+    speed = max(speed, 1e-9)
+
+    def residual(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        lead, width, theta0, omega_start = x
+        if not (lead >= 0.0 and width > 0.0):
+            return np.full(measured.size, 1e6)
+        simulated = _simulate_soft(segment, gain, time_constant, vc, lead, ratio * width,
+                                   load, ratio, theta0, omega_start, ts)
+        return (simulated - measured) / ratio
+
+    omega_start = (measured[min(2, measured.size - 1)] - measured[0]) / (2.0 * ts)
+    best = None
+    starts = [guess] + [(lead, width) for lead in (2.0 * ts, 10.0 * ts)
+                        for width in (1e-3 * speed, 1e-2 * speed)]
+    for lead, width in starts:
+        x0 = np.array([max(lead, 0.0), max(width, 1e-6 * speed), measured[0], omega_start])
+        solution = least_squares(residual, x0, x_scale=np.array([ts, x0[1], 1e-3, 1.0]),
+                                 bounds=([0.0, 1e-6 * speed, -np.inf, -np.inf], np.inf),
+                                 method='trf', max_nfev=100)
+        if best is None or solution.cost < best.cost:
+            best = solution
+    assert best is not None
+    jac = np.asarray(best.jac, dtype=float)
+    fun = np.asarray(best.fun, dtype=float)
+    s2 = float(fun @ fun) / max(fun.size - jac.shape[1], 1)
+    covariance, lags = _covariance(jac, fun, s2, 0)
+    return (np.asarray(best.x[:2], dtype=float), covariance[:2, :2],
+            math.sqrt(float(fun @ fun) / fun.size), lags)
+
+
 def _velocity_signs(theta: NDArray[np.float64], threshold: float) -> NDArray[np.float64]:
     """Return the sign of the speed at each sample (0 where it is within the resolution)."""
     n = theta.size
@@ -349,10 +514,11 @@ def _not_identified_all(joint: str, gear_ratio: float, ts: float, names: Sequenc
 
 
 def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
-                   gear_ratio: float, joint: str = 'joint1', friction: bool = True,
+                   gear_ratio: float, joint: str = 'joint1', friction: str = 'coulomb',
                    load: str = 'none', resolution: float | None = None,
                    confidence: float = 0.95, max_relative_error: float = 0.5,
-                   ) -> JointIdentification:
+                   coupling: Mapping[str, ArrayLike] | None = None,
+                   shape_window: tuple[int, int] | None = None) -> JointIdentification:
     """
     Identify one joint's drive from a record of its voltage and measured angle.
 
@@ -369,7 +535,9 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
     joint
         Prefix of the settings (``joint1``).
     friction
-        Whether the model has Coulomb friction.
+        :data:`FRICTIONS`: ``'none'``, ``'coulomb'`` (with sticking) or ``'soft'``: first the
+        Coulomb model, then, with its ``K``, ``T``, ``V_c``, load and coupling, the lead and
+        ``v_th`` of ``V_c sat((qdot + lead qddot) / v_th)`` over ``shape_window``.
     load
         :data:`LOADS`: ``'none'``, ``'constant'`` (an equivalent-voltage offset) or
         ``'gravity'`` (``load_offset + load_cos cos q + load_sin sin q``).
@@ -383,6 +551,14 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
         A quantity whose interval half-width exceeds this fraction of its value (for the
         friction and load voltages: of at least 1 % of the RMS voltage) is reported as not
         identified.
+    coupling
+        Named inputs of the same length (e.g. the other joints' accelerations:
+        :func:`resonant_ctrl.identification.coupling.chain_regressors`) whose fitted multiples
+        act as equivalent voltages; their coefficients are the ``coupling.NAME`` estimates.
+    shape_window
+        ``(first, end)`` samples over which the soft friction's shape is fitted (the whole
+        record when omitted): stretches where the joints reverse as in the runs the
+        feedforward is for (a tracking run's), not an excitation's fast reversals.
 
     Returns
     -------
@@ -420,8 +596,20 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
         raise ValueError(f'{joint}: confidence must be in (0, 1), got {confidence!r}')
     if not max_relative_error > 0.0:
         raise ValueError(f'{joint}: max_relative_error must be > 0, got {max_relative_error!r}')
+    if friction not in FRICTIONS:
+        raise ValueError(f'{joint}: friction must be one of {FRICTIONS}, got {friction!r}')
+    inputs = {name: np.asarray(values, dtype=float).reshape(-1)
+              for name, values in (coupling or {}).items()}
+    for name, values in inputs.items():
+        if values.size != n or not np.all(np.isfinite(values)):
+            raise ValueError(f'{joint}: coupling input {name!r} must be {n} finite values, got '
+                             f'{values.size}' + ('' if values.size != n else ' (not finite)'))
+    if shape_window is not None and not 0 <= shape_window[0] <= shape_window[1] - 50 <= n - 50:
+        raise ValueError(f'{joint}: shape_window must be (first, end) samples with at least 50 '
+                         f'inside 0..{n}, got {shape_window!r}')
 
-    names = ['K', 'T'] + (['friction_voltage'] if friction else [])
+    names = ['K', 'T'] + (['friction_voltage'] if friction != 'none' else [])
+    names += ['friction_lead', 'friction_velocity'] if friction == 'soft' else []
     names += {'none': [], 'constant': ['load_offset'],
               'gravity': ['load_offset', 'load_cos', 'load_sin']}[load]
     notes: list[str] = []
@@ -451,8 +639,11 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
     signs = _velocity_signs(theta, 2.0 * ratio * res / (2 * _SIGN_WINDOW) + 1e-15)
     reversals = _reversals(signs)
     notes.append(f'{reversals} velocity reversals')
-    model_friction = friction
-    if friction and reversals < MIN_REVERSALS:
+    model_friction = friction != 'none'
+    if model_friction and reversals < MIN_REVERSALS:
+        if friction == 'soft':
+            for name in ('friction_lead', 'friction_velocity'):
+                not_identified[name] = 'no Coulomb friction identified (friction_voltage)'
         not_identified['friction_voltage'] = (
             f'{reversals} velocity reversal(s) (needs {MIN_REVERSALS}): without reversals '
             'Coulomb friction is a constant voltage, indistinguishable from a load offset; it '
@@ -472,6 +663,10 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
     fitted = ['K', 'T'] + (['friction_voltage'] if model_friction else [])
     fitted += {'none': [], 'constant': ['load_offset'],
                'gravity': ['load_offset', 'load_cos', 'load_sin']}[model_load]
+    soft = friction == 'soft' and model_friction
+    fitted[3:3] = ['friction_lead', 'friction_velocity'] if soft else []
+    fitted += [COUPLING_PREFIX + name for name in inputs]
+    rows = np.array(list(inputs.values())).reshape(len(inputs), n)
 
     initial = _initial_estimate(u, theta, q, signs, ts, model_friction, model_load)
     notes.append('initial linear least squares: ' + ', '.join(
@@ -482,7 +677,11 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
                   'excite the motor dynamics, or the model does not fit it')
         return _not_identified_all(joint, ratio, ts, names, reason, n, confidence, notes)
 
-    result = _output_error(u, theta, ratio, ts, initial, fitted, signs)
+    if soft:
+        speed = float(np.sqrt(np.mean(np.diff(q) ** 2))) / ts
+        initial['friction_lead'] = 5.0 * ts
+        initial['friction_velocity'] = max(1e-3 * speed, 1e-9)
+    result = _output_error(u, theta, ratio, ts, initial, fitted, signs, rows)
     x, scales, jac, residual = result
     optimum: dict[str, float] = dict(zip(fitted + ['theta0', 'omega0'],
                                          (x * scales).tolist()))
@@ -520,9 +719,13 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
             not_identified[name] = ('the information matrix is singular (condition number '
                                     f'{condition:.3g}): the record does not excite it')
             continue
+        if name.startswith(COUPLING_PREFIX):              # a nuisance term: any value
+            estimates[name] = Estimate(value, value - half, value + half, std, 'V per unit')
+            continue
         # K and T relative to their value; the voltages (friction, load) also against 1 % of
         # the RMS voltage, so that a term that is truly zero is identified as zero.
-        reference = abs(value) if name in ('K', 'T') else max(abs(value), voltage_floor)
+        reference = (abs(value) if name in ('K', 'T', 'friction_lead', 'friction_velocity')
+                     else max(abs(value), voltage_floor))
         if half > max_relative_error * reference:
             not_identified[name] = (
                 f'poorly excited: the {confidence:.0%} interval +-{half:.3g} {UNITS[name]} '
@@ -542,6 +745,35 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
     if 'friction_voltage' in estimates and estimates['friction_voltage'].high < 0.0:
         notes.append('the friction estimate is negative: the model does not fit the record '
                      '(friction_voltage setting clipped at 0)')
+    if soft and shape_window is not None:
+        driven = u - np.array([optimum[COUPLING_PREFIX + name] for name in inputs]) @ rows \
+            if inputs else u
+        window = shape_window
+        for name in ('friction_lead', 'friction_velocity'):
+            estimates.pop(name, None)
+            not_identified.pop(name, None)
+        shape, shape_covariance, shape_rms, shape_lags = _fit_soft_shape(
+            driven, theta, ratio, ts, optimum['K'], optimum['T'],
+            optimum['friction_voltage'],
+            (optimum.get('load_offset', 0.0), optimum.get('load_cos', 0.0),
+             optimum.get('load_sin', 0.0)),
+            window, (optimum['friction_lead'], optimum['friction_velocity']))
+        shape_quantile = float(student_t.ppf(0.5 * (1.0 + confidence),
+                                             max(window[1] - window[0] - 4, 1)))
+        for index, name in enumerate(('friction_lead', 'friction_velocity')):
+            value = float(shape[index])
+            std = math.sqrt(max(float(shape_covariance[index, index]), 0.0))
+            half = shape_quantile * std
+            if half > max_relative_error * value:
+                not_identified[name] = (
+                    f'poorly excited: the {confidence:.0%} interval +-{half:.3g} {UNITS[name]} '
+                    f'exceeds {max_relative_error:.0%} of {value:.3g}: too few or too fast '
+                    'velocity reversals in the samples of the shape')
+                continue
+            estimates[name] = Estimate(value, value - half, value + half, std, UNITS[name])
+        notes.append(f'soft friction shape refitted over samples {window[0]}..{window[1]} '
+                     f'(the rest as fitted over the record): residual {shape_rms:.3g} rad '
+                     f'RMS, correlated over {shape_lags} samples')
     notes.append('K and T are the effective motor-side values (viscous friction at the joint '
                  'is part of them); K / N is the joint-side gain')
     return JointIdentification(joint, ratio, ts, estimates, not_identified, rms, n, confidence,
@@ -656,18 +888,27 @@ def _initial_estimate(u: NDArray[np.float64], theta: NDArray[np.float64],
 
 def _output_error(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: float, ts: float,
                   initial: Mapping[str, float], fitted: Sequence[str],
-                  signs: NDArray[np.float64],
+                  signs: NDArray[np.float64], coupling: NDArray[np.float64],
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                              NDArray[np.float64]]:
-    """Refine by output error; return the scaled optimum, the scales, Jacobian, residual."""
+    """
+    Refine by output error; return the scaled optimum, the scales, Jacobian, residual.
+
+    ``coupling`` holds one row per ``coupling.*`` name of ``fitted`` (in that order): inputs
+    whose fitted multiples are subtracted from the voltage.
+    """
     omega0 = (theta[min(2, theta.size - 1)] - theta[0]) / (2.0 * ts)
     voltage_scale = max(0.01 * float(np.max(np.abs(u))), 1e-6)
     start, scales = [], []
+    rows = iter(coupling)
     for name in fitted:
         value = float(initial.get(name, 0.0))
         start.append(value)
-        if name in ('K', 'T'):
+        if name in ('K', 'T', 'friction_lead', 'friction_velocity'):
             scales.append(abs(value))
+        elif name.startswith(COUPLING_PREFIX):
+            spread = float(np.std(next(rows)))
+            scales.append(voltage_scale / spread if spread > 0.0 else 1.0)
         else:
             scales.append(max(abs(value), voltage_scale))
     count_angle = float(np.min(np.abs(np.diff(theta))[np.abs(np.diff(theta)) > 0.0]))
@@ -684,17 +925,36 @@ def _output_error(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: flo
         return float(p[0]), float(p[1]), vc, load[0], load[1], load[2], float(p[-2]), \
             float(p[-1])
 
+    first = len(fitted) - coupling.shape[0]
+
+    soft = 'friction_lead' in positions
+
     def residual(x: NDArray[np.float64]) -> NDArray[np.float64]:
         gain, time_constant, vc, g0, gc, gs, theta0, omega_start = unpack(x)
         if not time_constant > 0.0:
             return np.full(theta.size, 1e6)
-        simulated = _simulate(u, gain, time_constant, vc, (g0, gc, gs), ratio, theta0,
-                              omega_start, ts)
+        driven = u - (x[first:len(fitted)] * scale[first:len(fitted)]) @ coupling \
+            if coupling.shape[0] else u
+        if soft:
+            lead = float(x[positions['friction_lead']] * scale[positions['friction_lead']])
+            width = float(x[positions['friction_velocity']]
+                          * scale[positions['friction_velocity']])
+            if not (lead >= 0.0 and width > 0.0 and vc >= 0.0):
+                return np.full(theta.size, 1e6)
+            simulated = _simulate_soft(driven, gain, time_constant, vc, lead, ratio * width,
+                                       (g0, gc, gs), ratio, theta0, omega_start, ts)
+        else:
+            simulated = _simulate(driven, gain, time_constant, vc, (g0, gc, gs), ratio,
+                                  theta0, omega_start, ts)
         return (simulated - theta) / ratio
 
     x0 = np.array(start) / scale
     lower = np.full(x0.size, -np.inf)
     lower[1] = 1e-3 * ts / scale[1]                   # T > 0
+    if soft:
+        lower[positions['friction_voltage']] = 0.0
+        lower[positions['friction_lead']] = 0.0
+        lower[positions['friction_velocity']] = 1e-6
     solution = least_squares(residual, x0, bounds=(lower, np.inf), method='trf',
                              x_scale='jac', xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
     return (np.asarray(solution.x, dtype=float), scale, np.asarray(solution.jac, dtype=float),
@@ -703,9 +963,12 @@ def _output_error(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: flo
 
 def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
                     gear_ratios: Sequence[float], joints: Sequence[str] | None = None,
-                    friction: bool | Sequence[bool] = True, load: str | Sequence[str] = 'none',
+                    friction: str | Sequence[str] = 'coulomb',
+                    load: str | Sequence[str] = 'none',
                     resolutions: Sequence[float | None] | None = None,
-                    confidence: float = 0.95) -> tuple[JointIdentification, ...]:
+                    confidence: float = 0.95, coupling: bool = False,
+                    shape_window: tuple[int, int] | None = None,
+                    ) -> tuple[JointIdentification, ...]:
     """
     Identify every joint of a record (each on its own: the drives are decoupled).
 
@@ -725,6 +988,11 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
         One encoder count at each joint [rad], or ``None`` entries to infer it.
     confidence
         Confidence level of the intervals.
+    coupling
+        Whether each joint's model has the other joints' motion as inputs (the arm's
+        coupling: :func:`resonant_ctrl.identification.coupling.chain_regressors`).
+    shape_window
+        As :func:`identify_joint`.
 
     Returns
     -------
@@ -744,7 +1012,7 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
                          f'{u.shape} and {q.shape}')
     count = u.shape[1]
     names = [f'joint{i + 1}' for i in range(count)] if joints is None else list(joints)
-    frictions = [friction] * count if isinstance(friction, bool) else list(friction)
+    frictions = [friction] * count if isinstance(friction, str) else list(friction)
     loads = [load] * count if isinstance(load, str) else list(load)
     res = [None] * count if resolutions is None else list(resolutions)
     for label, values in (('gear_ratios', gear_ratios), ('joints', names),
@@ -752,5 +1020,8 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
         if len(values) != count:
             raise ValueError(f'{label} must have {count} entries (one per joint), got '
                              f'{len(values)}')
+    ts = float(np.mean(np.diff(np.asarray(time, dtype=float))))
     return tuple(identify_joint(time, u[:, j], q[:, j], gear_ratios[j], names[j], frictions[j],
-                                loads[j], res[j], confidence) for j in range(count))
+                                loads[j], res[j], confidence,
+                                coupling=chain_regressors(q, ts, j) if coupling else None,
+                                shape_window=shape_window) for j in range(count))

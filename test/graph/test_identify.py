@@ -35,6 +35,13 @@ def test_an_experiment_run_identifies_the_motors_through_the_encoder(tmp_path):
     commands = reader.series(['/motor_commands'])['/motor_commands'].values['effort']
     oracle = simulate_run(config, 2).voltages
     assert np.allclose(commands, oracle[:len(commands)], rtol=0, atol=1e-9)
+    # The excitation reached the controller (a params file that lost `experiment` would
+    # give a tracking run, equal to its oracle all the same): ±1 V on top of the tracking.
+    assert config.excitation is not None and config.excitation.name == 'prbs'
+    tracking = simulate_run(config.with_overrides(
+        {'controller': {'experiment.kind': 'none'}}, 'the same run, tracking'), 2).voltages
+    difference = np.abs(commands - tracking[:len(commands)])
+    assert float(np.max(difference)) > 0.5
 
     written = tmp_path / 'identified.yaml'
     found = json.loads(resonant_ctrl('identify', bag, '--json', '--write', written).stdout)
@@ -49,6 +56,6 @@ def test_an_experiment_run_identifies_the_motors_through_the_encoder(tmp_path):
         assert data['design']['Ms'] == pytest.approx(1.3602, abs=1e-3)
     controller = load_params_file(written)['/**/controller']['ros__parameters']
     assert controller['joint2']['design_K'] == pytest.approx(TRUTH['K'], rel=1e-3)
-    assert controller['experiment'] == 'none'
+    assert controller['experiment']['kind'] == 'none'
     design = resonant_ctrl('design', '--config', written, '--joint', 'joint2')
     assert 'G(s) = 22.51' in design.stdout

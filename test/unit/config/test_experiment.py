@@ -1,7 +1,7 @@
 """
 An identification experiment in the run configuration and the loop: what it adds, and refuses.
 
-The controller's ``experiment`` adds its excitation to the controllers' outputs (before the
+The controller's ``experiment.kind`` adds its excitation to the controllers' outputs (before the
 saturation) from ``experiment.start`` after the first cycle, for ``experiment.duration``; the
 closed-loop oracle and the node share :class:`~resonant_ctrl.loop.control.ControlCore`, so the
 oracle of an experiment run is the run. The identified model is the controller's own
@@ -31,7 +31,7 @@ def test_the_parameter_offers_the_librarys_experiments():
 
 def test_the_excitation_is_added_from_its_start_and_identifies_the_motors():
     plain = simulate_run(config_with(), 2)
-    config = config_with(experiment='prbs', experiment__start=1.0, experiment__duration=4.0)
+    config = config_with(experiment__kind='prbs', experiment__start=1.0, experiment__duration=4.0)
     excited = simulate_run(config, 2)
     start = int(round(1.0 / config.ts))
     # Identical until the excitation starts, then not (the excitation is on the voltages).
@@ -48,8 +48,8 @@ def test_the_excitation_is_added_from_its_start_and_identifies_the_motors():
 def test_an_experiment_too_strong_or_too_long_is_refused_before_the_run():
     with pytest.raises(ConfigError, match='experiment.amplitude 30 V of joint2 must be below '
                                           'joint2.voltage_limit = 24 V'):
-        check_run(config_with(experiment='chirp', experiment__amplitude=[1.0, 30.0, 1.0]))
-    config = config_with(experiment='steps')
+        check_run(config_with(experiment__kind='chirp', experiment__amplitude=[1.0, 30.0, 1.0]))
+    config = config_with(experiment__kind='steps')
     with pytest.raises(ConfigError, match='before the experiment steps .* run more loops'):
         check_run(config, duration=config.steps(1) * config.ts)
     check_run(config, duration=config.steps(2) * config.ts)
@@ -66,8 +66,8 @@ def test_the_design_model_is_the_controllers_not_the_simulators():
 
 def test_a_retune_during_the_experiment_hands_over_with_the_excitation():
     """A λ change mid-experiment (``ros2 param set``): the bumpless handover keeps the sum."""
-    config = config_with(experiment='chirp', experiment__duration=6.0)
-    retuned = config_with(experiment='chirp', experiment__duration=6.0,
+    config = config_with(experiment__kind='chirp', experiment__duration=6.0)
+    retuned = config_with(experiment__kind='chirp', experiment__duration=6.0,
                           joint2__lambda=0.04).bank_settings()
     step = 3000  # inside the experiment (1 s to 7 s)
     run = simulate_run(config, 2, retunes=[(step, retuned)])

@@ -13,6 +13,16 @@ def test_docs_parameters_md_is_generated_from_the_specs():
         parameters_markdown().strip()), 'regenerate: resonant-ctrl params > docs/parameters.md'
 
 
+def test_no_parameter_name_is_also_a_group_of_others():
+    # A params file nests dotted names: `experiment` and `experiment.start` cannot both be
+    # written (one replaces the other), so a value would be lost on its way to the node.
+    for node, specs in NODE_PARAMETERS.items():
+        names = {spec.name for spec in specs}
+        for name in names:
+            groups = [other for other in names if other.startswith(name + '.')]
+            assert not groups, f'{node}: {name} is also the group of {groups}'
+
+
 def test_shipped_config_uses_only_known_parameters_with_valid_values():
     data = load_params_file(ROOT / 'config' / 'tracking.yaml')
     known = set().union(*(spec_table(specs) for specs in NODE_PARAMETERS.values()))

@@ -7,7 +7,9 @@ import pytest
 from resonant_ctrl.config.factories import plants_from
 from resonant_ctrl.controller import design_resonant, discretize
 from resonant_ctrl.identification import (
-    chirp, identify_joint, identify_joints, merged_settings, simulate_joint, steps)
+    chirp, identify_joint, identify_joints, merged_settings, shared_settings, simulate_joint,
+    simulate_soft_joint, steps)
+from resonant_ctrl.identification.coupling import chain_regressors
 from resonant_ctrl.motor import MotorPlant, PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from resonant_ctrl.params import CONTROLLER
 from resonant_ctrl.sim import MotorBank, MotorModel
@@ -32,7 +34,7 @@ def test_linear_plant_is_recovered_exactly(recorder):
     t = records[0][0]
     u = np.column_stack([r[1] for r in records])
     q = np.column_stack([r[2] for r in records])
-    results = identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction=False)
+    results = identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction='none')
     for result in results:
         assert result.value('K') == pytest.approx(K, rel=1e-3)
         assert result.value('T') == pytest.approx(T, rel=1e-3)
@@ -138,7 +140,7 @@ def test_gravity_needs_a_range_of_angles(recorder):
     ratio = PAPER_GEAR_RATIOS[1]
     motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
     t, u, q = recorder(steps(2.0, 0.05, 0.05, 2.0), motor)
-    result = identify_joint(t, u, q, ratio, friction=False, load='gravity',
+    result = identify_joint(t, u, q, ratio, friction='none', load='gravity',
                             resolution=resolution(ratio))
     assert 'cannot be told from a constant' in result.not_identified['load_cos']
     assert 'load_sin' in result.not_identified
@@ -206,3 +208,50 @@ def test_bad_records_are_refused():
         identify_joint(uneven, np.zeros(100), np.zeros(100), 185.0)
     with pytest.raises(ValueError, match='load must be one of'):
         identify_joint(t, np.zeros(100), np.zeros(100), 185.0, load='spring')
+
+
+def test_soft_friction_shape_is_recovered_from_slow_reversals():
+    # A soft friction V_c sat((qdot + lead qddot) / v_th), as MuJoCo's frictionloss: slow
+    # reversals (a 0.5 Hz sine) pass its linear range over ~10 ms, a chirp excites K and T;
+    # 65536 counts/rev. The Coulomb model with sticking cannot follow the early sign change.
+    ratio, ts = PAPER_GEAR_RATIOS[1], 1e-3
+    t = np.arange(4000) * ts
+    u = 1.0 * np.sin(2 * np.pi * 0.5 * t) + chirp(0.5, f0=1.0, f1=30.0, duration=4.0)(t)[:, 0]
+    truth = {'K': K, 'T': T, 'friction_voltage': 0.0748, 'friction_lead': 0.0095,
+             'friction_velocity': 5e-4}
+    q = simulate_soft_joint(u, K, T, ratio, ts, truth['friction_voltage'],
+                            truth['friction_lead'], truth['friction_velocity'])
+    count = resolution(ratio)
+    q = np.round(q / count) * count
+    soft = identify_joint(t, u, q, ratio, friction='soft', resolution=count)
+    # Measured: all within 6e-4 of the truth (v_th), the rest within 2e-4.
+    limits = {'K': 1e-3, 'T': 1e-3, 'friction_voltage': 1e-3, 'friction_lead': 1e-2,
+              'friction_velocity': 2e-2}
+    for name, value in truth.items():
+        assert abs(soft.value(name) / value - 1) < limits[name], (name, soft.estimates[name])
+        assert soft.estimates[name].contains(value), (name, soft.estimates[name])
+    coulomb = identify_joint(t, u, q, ratio, friction='coulomb', resolution=count)
+    assert soft.residual_rms < 0.5 * coulomb.residual_rms
+    assert soft.settings()['joint1.friction_velocity'] == soft.value('friction_velocity')
+    shared = shared_settings([soft])
+    assert shared == {'friction_shape': 'linear',
+                      'friction_lead': pytest.approx(soft.value('friction_lead') + ts)}
+    assert shared_settings([coulomb]) == {}
+
+
+def test_chain_regressors_follow_the_serial_structure():
+    n, ts = 200, 1e-3
+    q = np.column_stack([np.sin(np.arange(n) * ts * k) for k in (1.0, 2.0, 3.0)])
+    counts = [len(chain_regressors(q, ts, j)) for j in range(3)]
+    # Other joints' accelerations (2), velocity products (6), own inertia over the distal
+    # angles: 16 for the base joint (q2, q3), 4 for the second (q3), none for the last.
+    assert counts == [24, 12, 8]
+    assert 'd/dt(cos(2q2 + q3) qd1)' in chain_regressors(q, ts, 0)
+    with pytest.raises(ValueError, match='joint must be in 0..2'):
+        chain_regressors(q, ts, 3)
+
+
+def test_friction_model_names_the_choices():
+    t = np.arange(100) * 1e-3
+    with pytest.raises(ValueError, match='friction must be one of'):
+        identify_joint(t, np.sin(t), np.cos(t), 100.0, friction='viscous')
