@@ -94,7 +94,7 @@ def _overrides(factor: float, harmonics: int, config: Path) -> str:
     from resonant_ctrl.config import load_run_config
     from resonant_ctrl.params import JOINTS
     plants = load_run_config(config).controller_plants
-    parts = [f'-p controller:{j}.lambda:={factor * plant.T:.6g}'
+    parts = [f'-p controller:{j}.lambda:={factor * plant.T!r}'  # exact: the tuned run
              for j, plant in zip(JOINTS, plants)]
     return ' '.join(parts + [f'-p controller:harmonics:={harmonics}'])
 
@@ -158,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
           f'{choice.steady_error_mm:.4g} mm from loop 2 (Ms {choice.ms:.3f}, peak '
           f'{choice.peak_voltage_v:.2f} V of {choice.voltage_limit_v:g} V)')
     tuned = _overrides(choice.lambda_factor, choice.harmonics, config)
-    given = ''.join(f' -p {assignment}' for assignment in args.param)
+    given = (f' --config {args.config}' if args.config is not None else '') + ''.join(
+        f' -p {assignment}' for assignment in args.param)
     print(f'run it: resonant-ctrl run{given} {tuned}')
     return 0

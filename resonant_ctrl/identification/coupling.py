@@ -18,6 +18,13 @@ inertia leaves out:
   after it (the terms of ``M_jj`` for revolute joints; ``d/dt`` gives both ``M qddot`` and
   ``Mdot qdot``).
 
+``extended`` adds the first terms of how the rest varies: ``d/dt(cos(q_m) qd{k})`` and
+``d/dt(sin(q_m) qd{k})`` for each other joint ``k`` and each ``m`` after both (``M_jk``), and
+``cos(q_j) qd{k}*qd{l}``, ``sin(q_j) qd{k}*qd{l}`` (the Coriolis terms of the joint's own angle,
+``-1/2 qdot^T dM/dq_j qdot``). :func:`resonant_ctrl.identification.fit.identify_joints` keeps
+them for a joint only where they lower its residual clearly (on an arm whose base joint
+carries no off-diagonal inertia they are noise there).
+
 Velocities and accelerations are central differences of the measured angles. The
 coefficients are nuisance terms: fitted, reported, not used by the design.
 """
@@ -39,7 +46,7 @@ def _derivative(values: NDArray[np.float64], ts: float) -> NDArray[np.float64]:
     return out
 
 
-def chain_regressors(positions: ArrayLike, ts: float, joint: int
+def chain_regressors(positions: ArrayLike, ts: float, joint: int, extended: bool = False
                      ) -> dict[str, NDArray[np.float64]]:
     """
     Return the coupling inputs of joint ``joint`` of a serial arm, by name.
@@ -52,12 +59,15 @@ def chain_regressors(positions: ArrayLike, ts: float, joint: int
         Sample time [s], > 0.
     joint
         Index of the joint (0 = the first from the base).
+    extended
+        Whether to add the variation of the off-diagonal inertia and the joint's own Coriolis
+        terms (the module's docstring).
 
     Returns
     -------
     dict[str, numpy.ndarray]
         Each input, shape ``(n,)``: for ``joint`` of ``(n, 3)`` angles, 2 + 6 + 16 (joint 0),
-        2 + 6 + 4 (joint 1) or 2 + 6 (the last).
+        2 + 6 + 4 (joint 1) or 2 + 6 (the last); ``extended`` adds 8, 18 and 18.
 
     Raises
     ------
@@ -89,4 +99,18 @@ def chain_regressors(positions: ArrayLike, ts: float, joint: int
         text = ' + '.join(f'{f if f > 1 else ""}q{m + 1}' for f, m in zip(factors, distal) if f)
         out[f'd/dt(cos({text}) qd{joint + 1})'] = _derivative(np.cos(angle) * own, ts)
         out[f'd/dt(sin({text}) qd{joint + 1})'] = _derivative(np.sin(angle) * own, ts)
+    if not extended:
+        return out
+    trig = (('cos', np.cos), ('sin', np.sin))
+    for k in range(count):
+        for m in range(min(joint, k) + 1, count):
+            if k != joint:
+                for name, f in trig:
+                    out[f'd/dt({name}(q{m + 1}) qd{k + 1})'] = _derivative(
+                        f(q[:, m]) * velocity[:, k], ts)
+    if joint > 0:
+        for k, m in itertools.combinations_with_replacement(range(count), 2):
+            for name, f in trig:
+                out[f'{name}(q{joint + 1}) qd{k + 1}*qd{m + 1}'] = (
+                    f(q[:, joint]) * velocity[:, k] * velocity[:, m])
     return out

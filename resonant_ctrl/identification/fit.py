@@ -50,7 +50,7 @@ No rclpy here.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from typing import Mapping, Sequence
 
@@ -80,6 +80,9 @@ COUPLING_PREFIX = 'coupling.'
 
 #: Sub-steps per sample of the soft friction's simulation (its regime is chosen at each).
 SOFT_SUBSTEPS = 4
+
+#: The extended coupling inputs are kept when they lower a joint's residual by this fraction.
+EXTENDED_GAIN = 0.1
 
 #: Units of the identified quantities.
 UNITS = {'K': 'rad/(V s)', 'T': 's', 'friction_voltage': 'V', 'load_offset': 'V',
@@ -990,7 +993,9 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
         Confidence level of the intervals.
     coupling
         Whether each joint's model has the other joints' motion as inputs (the arm's
-        coupling: :func:`resonant_ctrl.identification.coupling.chain_regressors`).
+        coupling: :func:`resonant_ctrl.identification.coupling.chain_regressors`; its
+        ``extended`` set is fitted too and kept where it lowers the joint's residual by
+        :data:`EXTENDED_GAIN` or more, named in the notes).
     shape_window
         As :func:`identify_joint`.
 
@@ -1021,7 +1026,20 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
             raise ValueError(f'{label} must have {count} entries (one per joint), got '
                              f'{len(values)}')
     ts = float(np.mean(np.diff(np.asarray(time, dtype=float))))
-    return tuple(identify_joint(time, u[:, j], q[:, j], gear_ratios[j], names[j], frictions[j],
-                                loads[j], res[j], confidence,
-                                coupling=chain_regressors(q, ts, j) if coupling else None,
-                                shape_window=shape_window) for j in range(count))
+    results = []
+    for j in range(count):
+        def fit(inputs: Mapping[str, ArrayLike] | None) -> JointIdentification:
+            return identify_joint(time, u[:, j], q[:, j], gear_ratios[j], names[j],
+                                  frictions[j], loads[j], res[j], confidence,
+                                  coupling=inputs, shape_window=shape_window)
+        result = fit(chain_regressors(q, ts, j) if coupling else None)
+        if coupling:
+            extended = fit(chain_regressors(q, ts, j, extended=True))
+            better = extended.residual_rms < (1.0 - EXTENDED_GAIN) * result.residual_rms
+            note = (f'extended coupling inputs: residual {extended.residual_rms:.3g} against '
+                    f'{result.residual_rms:.3g} rad RMS: '
+                    + ('kept' if better else f'not kept (less than {EXTENDED_GAIN:.0%} lower)'))
+            result = replace(extended if better else result,
+                             notes=(extended if better else result).notes + (note,))
+        results.append(result)
+    return tuple(results)

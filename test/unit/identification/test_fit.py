@@ -246,6 +246,7 @@ def test_chain_regressors_follow_the_serial_structure():
     # Other joints' accelerations (2), velocity products (6), own inertia over the distal
     # angles: 16 for the base joint (q2, q3), 4 for the second (q3), none for the last.
     assert counts == [24, 12, 8]
+    assert [len(chain_regressors(q, ts, j, extended=True)) for j in range(3)] == [32, 30, 26]
     assert 'd/dt(cos(2q2 + q3) qd1)' in chain_regressors(q, ts, 0)
     with pytest.raises(ValueError, match='joint must be in 0..2'):
         chain_regressors(q, ts, 3)
