@@ -14,15 +14,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import os
-from typing import Any
+from typing import Any, Sequence, TYPE_CHECKING
 
 import numpy as np
 from resonant_ctrl.bag.reader import BagReader, MissingTopicsError
 from resonant_ctrl.config.record import recorded_run_config, RUN_CONFIG_RECORD
 from resonant_ctrl.config.run import RunConfig
-from resonant_ctrl.params import graph_topic, JOINTS
+from resonant_ctrl.params import GRAPH_NODES, graph_topic, JOINTS
 
-__all__ = ['ExperimentRecord', 'read_record']
+if TYPE_CHECKING:  # the fit (scipy) is imported by what identifies, not by what reads
+    from resonant_ctrl.identification.fit import JointIdentification
+
+#: Settling after an excitation before the soft friction's shape is fitted [s].
+SETTLE = 0.2
+#: Fewest tracking samples after an excitation for the shape to be fitted there alone.
+MIN_TRACKING_SAMPLES = 500
+#: The controller's parameter of each identified quantity: the design's model of the motor,
+#: which leaves the shared (simulated) jointN.K and jointN.T as they are.
+_WRITTEN = {'K': 'design_K', 'T': 'design_T'}
+
+__all__ = ['ExperimentRecord', 'friction_shape_window', 'identified_document', 'read_record']
 
 
 @dataclass(frozen=True)
@@ -126,3 +137,45 @@ def read_record(bag: str | os.PathLike[str],
         positions=positions[kept], joint_names=tuple(names), gear_ratios=tuple(gear_ratios),
         mode=config.mode if config is not None else 'unknown',
         skipped=len(states.stamp_ns) - (stop - start), config=config)
+
+
+def friction_shape_window(record: ExperimentRecord) -> tuple[int, int] | None:
+    """
+    Return the samples where a soft friction's shape is fitted: the tracking after the experiment.
+
+    The feedforward serves tracking runs, whose joints reverse slowly; an excitation's fast
+    reversals pass the friction's narrow linear range within a fraction of a sample and bias
+    its width. ``None`` (the whole record) for a record without an experiment, or with fewer
+    than :data:`MIN_TRACKING_SAMPLES` after it (:data:`SETTLE` after its end).
+    """
+    if record.config is None or record.config.excitation is None:
+        return None
+    end = record.config.excitation_start + record.config.excitation.duration + SETTLE
+    first = int(np.searchsorted(record.time - record.time[0], end))
+    return (first, len(record.time)) if len(record.time) - first >= MIN_TRACKING_SAMPLES else None
+
+
+def identified_document(record: ExperimentRecord, results: Sequence[JointIdentification]
+                        ) -> dict[str, Any]:
+    """
+    Return the params file of the recorded run with the identified values as the controller's.
+
+    ``jointN.design_K``, ``design_T`` (the controller's model; the simulated ``jointN.K``,
+    ``.T`` stay), ``jointN.friction_voltage``, a soft friction's ``jointN.friction_velocity``
+    and its shared ``friction_shape`` and ``friction_lead``
+    (:func:`~resonant_ctrl.identification.fit.shared_settings`), and ``experiment.kind: none``
+    (the configuration runs the arm, not the experiment again).
+    """
+    from resonant_ctrl.config.files import set_parameter
+    from resonant_ctrl.identification.fit import shared_settings
+    data: dict[str, Any] = (record.config.document(GRAPH_NODES)
+                            if record.config is not None else {})
+    set_parameter(data, '/**/controller', 'experiment.kind', 'none')
+    for joint, result in zip(JOINTS, results):
+        for name, value in result.settings().items():
+            parameter = name.split('.', 1)[1]
+            set_parameter(data, '/**/controller', f'{joint}.{_WRITTEN.get(parameter, parameter)}',
+                          float(value))
+    for name, shared in shared_settings(results).items():
+        set_parameter(data, '/**/controller', name, shared)
+    return data

@@ -31,11 +31,11 @@ import itertools
 import json
 from pathlib import Path
 import sys
-from typing import Any
 
 import numpy as np
 
-from resonant_ctrl.analysis.experiment import ExperimentRecord, read_record
+from resonant_ctrl.analysis.experiment import (
+    ExperimentRecord, friction_shape_window, identified_document, read_record)
 from resonant_ctrl.bag.reader import BagReadError, MissingTopicsError
 from resonant_ctrl.identification.fit import (
     FRICTIONS, identify_joints, JointIdentification, LOADS, shared_settings)
@@ -100,49 +100,6 @@ def _design_figures(record: ExperimentRecord,
     return figures
 
 
-def _written(record: ExperimentRecord, results: tuple[JointIdentification, ...]
-             ) -> dict[str, Any]:
-    """Return the params file: the recorded run with the identified values in place."""
-    from resonant_ctrl.params import GRAPH_NODES
-    data: dict[str, Any] = (record.config.document(GRAPH_NODES)
-                            if record.config is not None else {})
-    from resonant_ctrl.config.files import set_parameter
-    # The configuration runs the arm, not the experiment again.
-    set_parameter(data, '/**/controller', 'experiment.kind', 'none')
-    for joint, result in zip(JOINTS, results):
-        for name, value in result.settings().items():
-            parameter = name.split('.', 1)[1]
-            set_parameter(data, '/**/controller', f'{joint}.{_WRITTEN.get(parameter, parameter)}',
-                          float(value))
-    for name, shared in shared_settings(results).items():
-        set_parameter(data, '/**/controller', name, shared)
-    return data
-
-
-#: Settling after an excitation before the soft friction's shape is fitted [s].
-_SETTLE = 0.2
-
-
-def _shape_window(record: ExperimentRecord) -> tuple[int, int] | None:
-    """
-    Return the samples where a soft friction's shape is fitted: the tracking after the experiment.
-
-    The feedforward serves tracking runs, whose joints reverse slowly; an excitation's fast
-    reversals pass the friction's narrow linear range within a fraction of a sample and bias
-    its width. A record without an experiment (or too short a tracking stretch) is used whole.
-    """
-    if record.config is None or record.config.excitation is None:
-        return None
-    end = record.config.excitation_start + record.config.excitation.duration + _SETTLE
-    first = int(np.searchsorted(record.time - record.time[0], end))
-    return (first, len(record.time)) if len(record.time) - first >= 500 else None
-
-
-#: The controller's parameter of each identified quantity: the design's model of the motor,
-#: which leaves the shared (simulated) jointN.K and jointN.T as they are.
-_WRITTEN = {'K': 'design_K', 'T': 'design_T'}
-
-
 def run(args: argparse.Namespace) -> int:
     """Identify; print; write; return 0, 1 (a joint not identified) or 2 (not a usable bag)."""
     try:
@@ -150,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     except (BagReadError, MissingTopicsError, ValueError) as error:
         print(f'resonant-ctrl identify: error: {error}', file=sys.stderr)
         return 2
-    window = _shape_window(record) if args.friction == 'soft' else None
+    window = friction_shape_window(record) if args.friction == 'soft' else None
     results = identify_joints(record.time, record.voltages, record.positions,
                               record.gear_ratios, joints=list(JOINTS),
                               friction=args.friction, load=args.load, coupling=args.coupling,
@@ -188,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
     if args.write is not None:
         import yaml
         args.write.parent.mkdir(parents=True, exist_ok=True)
-        args.write.write_text(yaml.safe_dump(_written(record, results), sort_keys=False))
+        document = identified_document(record, results)
+        args.write.write_text(yaml.safe_dump(document, sort_keys=False))
         if not args.json:
             print(f'wrote {args.write} (use it with --config)')
     missing = [r.joint for r in results if not r.identified]
