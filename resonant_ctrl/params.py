@@ -277,18 +277,27 @@ DEPRECATED_NAMES: dict[str, str] = {
     'ellipse.center': 'path.center', 'ellipse.yaw': 'path.yaw',
     'ellipse.speed': 'path.speed', 'ellipse.start_phase': 'path.start_phase'}
 
-#: What each ``path.kind`` reads besides ``path.center``, ``path.yaw``, the speed
-#: (``path.speed``, ``speed.*``) and ``path.start_phase``.
-PATH_KIND_PARAMETERS: dict[str, tuple[str, ...]] = {
-    'ellipse': ('ellipse.semi_major', 'ellipse.semi_minor'),
-    'plane_ellipse': ('ellipse.semi_major', 'ellipse.semi_minor', 'path.normal'),
-    'circle': ('path.circle.radius', 'path.normal'),
-    'lemniscate': ('path.lemniscate.half_length', 'path.normal'),
-    'rounded_rectangle': ('path.rounded_rectangle.length', 'path.rounded_rectangle.width',
-                          'path.rounded_rectangle.corner_radius', 'path.normal'),
-    'lissajous': ('path.lissajous.a', 'path.lissajous.b', 'path.lissajous.phase',
-                  'path.normal'),
+#: Each ``path.kind``: the fields of its path class and the parameter each is read from (the
+#: class: :data:`resonant_ctrl.config.factories.PATH_CLASSES`). A new kind is an entry here,
+#: its parameters' specs, and its class there.
+PATH_KIND_FIELDS: dict[str, dict[str, str]] = {
+    'ellipse': {'a': 'ellipse.semi_major', 'b': 'ellipse.semi_minor'},
+    'plane_ellipse': {'a': 'ellipse.semi_major', 'b': 'ellipse.semi_minor'},
+    'circle': {'radius': 'path.circle.radius'},
+    'lemniscate': {'a': 'path.lemniscate.half_length'},
+    'rounded_rectangle': {'length': 'path.rounded_rectangle.length',
+                          'width': 'path.rounded_rectangle.width',
+                          'corner_radius': 'path.rounded_rectangle.corner_radius'},
+    'lissajous': {'a': 'path.lissajous.a', 'b': 'path.lissajous.b',
+                  'phase': 'path.lissajous.phase'},
 }
+
+#: What each ``path.kind`` reads besides ``path.center``, ``path.yaw``, the speed
+#: (``path.speed``, ``speed.*``) and ``path.start_phase``: its fields, and the plane's normal
+#: (the paper's ellipse lies in the horizontal plane).
+PATH_KIND_PARAMETERS: dict[str, tuple[str, ...]] = {
+    kind: tuple(fields.values()) + (() if kind == 'ellipse' else ('path.normal',))
+    for kind, fields in PATH_KIND_FIELDS.items()}
 
 #: The tip path, shared by the trajectory, ik (its markers) and motor_sim (the start pose).
 TIP_PATH = ELLIPSE + PATH

@@ -16,14 +16,14 @@ from typing import Any, Mapping
 from resonant_ctrl.identification.excitation import Excitation, EXPERIMENTS
 from resonant_ctrl.kinematics.arm import ArmGeometry
 from resonant_ctrl.motor import MotorPlant
-from resonant_ctrl.params import JOINTS, PATH_KINDS, SPEED_LAWS
+from resonant_ctrl.params import JOINTS, PATH_KIND_FIELDS, PATH_KINDS, SPEED_LAWS
 from resonant_ctrl.trajectory import (
     Circle, ConstantSpeed, CosineSpeed, Lemniscate, Lissajous12, PathTrajectory, PlaneEllipse,
     RoundedRectangle)
 from resonant_ctrl.trajectory.ellipse import Ellipse
 from resonant_ctrl.trajectory.path_trajectory import RunTrajectory
 
-__all__ = ['arm_from', 'ellipse_from', 'excitation_from', 'PATH_BUILDERS', 'plants_from',
+__all__ = ['arm_from', 'ellipse_from', 'excitation_from', 'PATH_CLASSES', 'plants_from',
            'trajectory_from']
 
 
@@ -45,18 +45,11 @@ _FIELD_PARAMETERS = {
     'center': 'path.center', 'yaw': 'path.yaw', 'rotation': 'path.yaw',
     'speed': 'path.speed', 'v0': 'path.speed', 'start_phase': 'path.start_phase',
     'normal': 'path.normal', 'amplitude': 'speed.amplitude', 'cycles': 'speed.harmonic'}
-#: Each ``path.kind``: the path class and its own fields, each from its parameter. A new kind is
-#: an entry here and its parameters in :data:`resonant_ctrl.params.PATH_KIND_PARAMETERS`.
-PATH_BUILDERS: dict[str, tuple[type, dict[str, str]]] = {
-    'ellipse': (PlaneEllipse, {'a': 'ellipse.semi_major', 'b': 'ellipse.semi_minor'}),
-    'plane_ellipse': (PlaneEllipse, {'a': 'ellipse.semi_major', 'b': 'ellipse.semi_minor'}),
-    'circle': (Circle, {'radius': 'path.circle.radius'}),
-    'lemniscate': (Lemniscate, {'a': 'path.lemniscate.half_length'}),
-    'rounded_rectangle': (RoundedRectangle, {
-        'length': 'path.rounded_rectangle.length', 'width': 'path.rounded_rectangle.width',
-        'corner_radius': 'path.rounded_rectangle.corner_radius'}),
-    'lissajous': (Lissajous12, {'a': 'path.lissajous.a', 'b': 'path.lissajous.b',
-                                'phase': 'path.lissajous.phase'}),
+#: The path class of each ``path.kind``; its fields come from the parameters
+#: :data:`resonant_ctrl.params.PATH_KIND_FIELDS` names.
+PATH_CLASSES: dict[str, type] = {
+    'ellipse': PlaneEllipse, 'plane_ellipse': PlaneEllipse, 'circle': Circle,
+    'lemniscate': Lemniscate, 'rounded_rectangle': RoundedRectangle, 'lissajous': Lissajous12,
 }
 
 
@@ -91,8 +84,9 @@ def trajectory_from(values: Mapping[str, Any]) -> RunTrajectory:
         place: dict[str, Any] = {
             'center': tuple(values['path.center']), 'rotation': values['path.yaw'],
             'normal': (0.0, 0.0, 1.0) if kind == 'ellipse' else tuple(values['path.normal'])}
-        cls, fields = PATH_BUILDERS[kind]
-        path: Any = cls(**{field: values[name] for field, name in fields.items()}, **place)
+        fields = PATH_KIND_FIELDS[kind]
+        path: Any = PATH_CLASSES[kind](**{field: values[name] for field, name in fields.items()},
+                                       **place)
         speed = values['path.speed']
         speed_law: Any = (ConstantSpeed(v0=speed) if law == 'constant' else CosineSpeed(
             v0=speed, amplitude=values['speed.amplitude'], cycles=values['speed.harmonic']))
@@ -110,7 +104,7 @@ def _name_parameter(message: str, kind: str) -> str:
     """Return a path library message with its field named as the parameter it comes from."""
     field, _, rest = message.partition(' ')
     base = field.split('[')[0]
-    own = PATH_BUILDERS[kind][1] if kind in PATH_BUILDERS else {}
+    own = PATH_KIND_FIELDS.get(kind, {})
     name = own.get(base) or _FIELD_PARAMETERS.get(base)
     if name is not None:
         message = name + field[len(base):] + ' ' + rest

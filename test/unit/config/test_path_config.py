@@ -10,7 +10,7 @@ import math
 
 import pytest
 from resonant_ctrl.config import ConfigError, load_run_config, run_config_from_text
-from resonant_ctrl.config.factories import PATH_BUILDERS, trajectory_from
+from resonant_ctrl.config.factories import PATH_CLASSES, trajectory_from
 from resonant_ctrl.config.record import design_figures, read_run_record, recorded_run_config
 from resonant_ctrl.config.run import check_run, start_joint_positions
 from resonant_ctrl.params import PATH_KIND_PARAMETERS, PATH_KINDS, SHARED_PARAMETERS
@@ -151,9 +151,7 @@ def test_an_unreachable_path_is_refused_before_the_run(values, message):
 
 
 def test_every_kind_documents_what_it_reads():
-    assert set(PATH_KIND_PARAMETERS) == set(PATH_KINDS) == set(PATH_BUILDERS)
-    for kind, (_, fields) in PATH_BUILDERS.items():  # what it builds from, it declares
-        assert set(fields.values()) <= set(PATH_KIND_PARAMETERS[kind]), kind
+    assert set(PATH_KIND_PARAMETERS) == set(PATH_KINDS) == set(PATH_CLASSES)
     defaults = load_run_config(CONFIG).values('trajectory')
     for kind, names in PATH_KIND_PARAMETERS.items():
         for name in names:
