@@ -6,6 +6,25 @@ Launch the tracking graph: trajectory, ik, controller, motor_sim and (with bag:=
     ros2 launch resonant_ctrl tracking.launch.py namespace:=arm1 bag:=out/arm1
     ros2 launch resonant_ctrl tracking.launch.py compose:=true   # the four in one process
     ros2 launch resonant_ctrl tracking.launch.py live:=8765      # the live view (Foxglove)
+    ros2 launch resonant_ctrl tracking.launch.py autostart:=true # the nodes start themselves
+
+Lifecycle: trajectory, ik, controller and motor_sim are ``launch_ros`` ``LifecycleNode``
+actions started with ``autostart:=false`` (unconfigured). This file configures each, then
+activates each, by emitting ``ChangeState`` events, every step once the one before it has
+ended (``OnStateTransition`` on the node's ``~/transition_event``), in the order of
+``resonant-ctrl run`` (resonant_ctrl.graph.lifecycle.bring_up_steps): controller, ik,
+trajectory, then motor_sim, the source of the states and of ``/clock``, last. A failed
+transition (a configuration the node refuses) shuts the launch down. The launch process's own
+ROS node, which sends the transitions and follows the events, joins the graph's domain and
+transport (the file sets them in its environment). ``ros2 lifecycle get /controller`` shows
+the states; ``ros2 lifecycle set`` works beside the launch. The recorder and the live view are
+plain nodes.
+
+``autostart:=true`` starts plain ``Node`` actions that configure and activate themselves, as
+this file did before. ``compose:=true`` always does: the container is one process with four
+nodes, and a ``LifecycleNode`` action is one node (it renames its process's node to its
+``name`` and follows one ``transition_event``); the container brings its nodes up in the
+graph's order (motor_sim last) before it spins.
 
 The run's parameters are config/tracking.yaml (or config:=FILE) with the run's choices on top,
 computed by the same code as ``resonant-ctrl run`` (resonant_ctrl.graph.plan). The launch
@@ -29,15 +48,33 @@ import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
-                            RegisterEventHandler, SetEnvironmentVariable)
+from launch.actions import (DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction,
+                            RegisterEventHandler, SetEnvironmentVariable,
+                            UnregisterEventHandler)
 from launch.event_handlers import OnProcessExit
-from launch.events import Shutdown
+from launch.events import matches_action, Shutdown
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode, Node
+from launch_ros.event_handlers import OnStateTransition
+from launch_ros.events.lifecycle import ChangeState
+from lifecycle_msgs.msg import Transition
+from resonant_ctrl.graph.lifecycle import (
+    ACTIVATION_ORDER, bring_up_steps, TRANSITION_STATES, write_unconfigured_start)
 from resonant_ctrl.graph.plan import (
     COMPOSED, graph_remaps, LOGGER, normalize_namespace, plan_graph)
 from resonant_ctrl.graph.supervisor import LOGGER_STOP_TIMEOUT, STOP_TIMEOUT
+
+#: The environment of the nodes that this file passes on (the plan's: domain, transport).
+NODE_ENV = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+            'FASTDDS_BUILTIN_TRANSPORTS')
+#: The lifecycle_msgs transition ids of the bring-up's transitions.
+TRANSITION_IDS = {'configure': Transition.TRANSITION_CONFIGURE,
+                  'activate': Transition.TRANSITION_ACTIVATE}
+
+
+def _flag(text):
+    """Return a boolean launch argument (``true``, ``1``, ``yes``: True)."""
+    return text.strip().lower() in ('true', '1', 'yes')
 
 
 def _domain_id(text):
@@ -78,36 +115,91 @@ def _graph(context, *args, **kwargs):
                       bag=Path(bag) if bag else None,
                       domain_id=_domain_id(LaunchConfiguration('domain_id').perform(context)),
                       namespace=namespace,
-                      compose=LaunchConfiguration('compose').perform(context).lower() in (
-                          'true', '1', 'yes'),
+                      compose=_flag(LaunchConfiguration('compose').perform(context)),
                       live=_live_port(LaunchConfiguration('live').perform(context)),
-                      live_params=LaunchConfiguration('live_params').perform(context).lower()
-                      in ('true', '1', 'yes'))
+                      live_params=_flag(LaunchConfiguration('live_params').perform(context)))
     # The plan's environment decides the domain and the discovery range, as for run. The
     # namespace is given whole (absolute), so that a PushROSNamespace is not applied twice.
     # A composed process (compose:=true) is the container with its nodes as arguments; its
-    # nodes keep their own names.
-    nodes = {launch.name: Node(package='resonant_ctrl',
-                               executable='container' if launch.members else launch.name,
-                               arguments=list(launch.members),
-                               **({} if launch.members else {'name': launch.name}),
-                               namespace=plan.namespace, output='screen',
-                               parameters=[str(plan.params_file)],
-                               remappings=graph_remaps(plan.namespace),
-                               # SIGINT, then as long as run waits before SIGTERM.
-                               sigterm_timeout=str(LOGGER_STOP_TIMEOUT if launch.name == LOGGER
-                                                   else STOP_TIMEOUT),
-                               additional_env={
-                                   key: launch.env[key] for key in (
-                                       'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                       'FASTDDS_DEFAULT_PROFILES_FILE',
-                                       'FASTDDS_BUILTIN_TRANSPORTS') if key in launch.env})
-             for launch in plan.nodes}
+    # nodes keep their own names, and start themselves (autostart: see the module docstring).
+    managed = not _flag(LaunchConfiguration('autostart').perform(context))
+    unconfigured = ([str(write_unconfigured_start(plan.params_file))]
+                    if managed and any(n.name in ACTIVATION_ORDER for n in plan.nodes) else [])
+    nodes = {}
+    for launch in plan.nodes:
+        lifecycle = managed and launch.name in ACTIVATION_ORDER
+        action = LifecycleNode if lifecycle else Node
+        nodes[launch.name] = action(package='resonant_ctrl',
+                                    executable='container' if launch.members else launch.name,
+                                    arguments=list(launch.members),
+                                    **({} if launch.members else {'name': launch.name}),
+                                    namespace=plan.namespace, output='screen',
+                                    parameters=[str(plan.params_file)] + (
+                                        unconfigured if lifecycle else []),
+                                    remappings=graph_remaps(plan.namespace),
+                                    # SIGINT, then as long as run waits before SIGTERM.
+                                    sigterm_timeout=str(LOGGER_STOP_TIMEOUT
+                                                        if launch.name == LOGGER
+                                                        else STOP_TIMEOUT),
+                                    additional_env={key: launch.env[key] for key in NODE_ENV
+                                                    if key in launch.env})
     simulator = nodes.get('motor_sim') or nodes[COMPOSED]
     stop = RegisterEventHandler(OnProcessExit(target_action=simulator,
                                               on_exit=[EmitEvent(event=Shutdown(
                                                   reason='simulation finished'))]))
-    return list(nodes.values()) + [stop]
+    lifecycle_nodes = {name: action for name, action in nodes.items()
+                       if isinstance(action, LifecycleNode)}
+    if not lifecycle_nodes:
+        return list(nodes.values()) + [stop]
+    # launch_ros's own node (the ChangeState client, the transition_event subscriber) is
+    # created in this process when the first LifecycleNode starts: in the graph's domain and
+    # transport, set here before it.
+    env = next(launch.env for launch in plan.nodes if launch.name in lifecycle_nodes)
+    own = [SetEnvironmentVariable(key, env[key]) for key in NODE_ENV if key in env]
+    # The handlers first, then the nodes (whose actions take the ChangeState events), then
+    # the first event, as launch_ros's lifecycle examples do.
+    handlers, first = _bring_up(lifecycle_nodes)
+    return own + handlers + list(nodes.values()) + [stop, first]
+
+
+def _change_state(node, transition):
+    """Return the event that asks the LifecycleNode action ``node`` for ``transition``."""
+    return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node),
+                                       transition_id=TRANSITION_IDS[transition]))
+
+
+def _bring_up(nodes):
+    """
+    Return the handlers that configure, then activate, the LifecycleNode actions ``nodes``.
+
+    And the event that starts it, to emit after the nodes. As ``resonant-ctrl run`` does
+    (bring_up_steps: motor_sim last), each step once the one before it has ended: each
+    ``ChangeState`` after the first is emitted by an ``OnStateTransition`` on the end of the
+    step before. A step that ends in its failure state (or in errorprocessing) shuts the
+    launch down. Every handler is handled once, and a step's failure handlers are removed
+    when it succeeds, so that a transition from outside (``ros2 lifecycle set``) starts
+    nothing.
+    """
+    steps = bring_up_steps(list(nodes))
+    actions = []
+    for index, (name, transition) in enumerate(steps):
+        start, goal, failed = TRANSITION_STATES[transition]
+        stop = [LogInfo(msg=f'lifecycle: {name} {transition} failed: stopping the launch'),
+                EmitEvent(event=Shutdown(reason=f'{name}: {transition} failed'))]
+        failures = [OnStateTransition(target_lifecycle_node=nodes[name], start_state=start,
+                                      goal_state=end, handle_once=True, entities=stop)
+                    for end in (failed, 'errorprocessing')]
+        if index + 1 < len(steps):
+            then = [_change_state(nodes[steps[index + 1][0]], steps[index + 1][1])]
+        else:
+            then = [LogInfo(msg=f'lifecycle: {", ".join(n for n, _ in steps[len(nodes):])} '
+                                'active')]
+        success = OnStateTransition(
+            target_lifecycle_node=nodes[name], start_state=start, goal_state=goal,
+            handle_once=True,
+            entities=[UnregisterEventHandler(handler) for handler in failures] + then)
+        actions += [RegisterEventHandler(handler) for handler in failures + [success]]
+    return actions, _change_state(nodes[steps[0][0]], steps[0][1])
 
 
 def generate_launch_description():
@@ -126,6 +218,11 @@ def generate_launch_description():
         DeclareLaunchArgument('compose', default_value='false',
                               description='true: trajectory, ik, controller and motor_sim in '
                                           'one process (the container), as run --compose'),
+        DeclareLaunchArgument('autostart', default_value='false',
+                              description='true: the loop nodes configure and activate '
+                                          'themselves (plain nodes); false: this file drives '
+                                          'their lifecycle (configure, then activate, '
+                                          'motor_sim last)'),
         DeclareLaunchArgument('live', default_value='',
                               description='serve the run live to Foxglove on this port (the '
                                           'live_view node, as run --live); empty: none'),

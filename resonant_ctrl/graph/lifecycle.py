@@ -11,18 +11,25 @@ outside (``ros2 lifecycle set /controller deactivate``) is seen and reported.
 
 The service calls are what ``ros2 lifecycle set`` sends: ``lifecycle_msgs/srv/ChangeState``
 with the transition's label.
+
+The launch file (``launch/tracking.launch.py``) brings the nodes up in the same steps
+(:func:`bring_up_steps`), with ``launch_ros`` ``ChangeState`` events chained by
+``OnStateTransition`` handlers on the same transition events (:data:`TRANSITION_STATES`), and
+starts them unconfigured with the same params file (:func:`write_unconfigured_start`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+from pathlib import Path
 import queue
 import threading
 import time
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from resonant_ctrl.graph.transport import graph_transport
+import yaml
 
 #: The order of activation: the simulator last (see the module docstring).
 ACTIVATION_ORDER = ('controller', 'ik', 'trajectory', 'motor_sim')
@@ -30,10 +37,42 @@ ACTIVATION_ORDER = ('controller', 'ik', 'trajectory', 'motor_sim')
 PRIMARY_STATES = ('unconfigured', 'inactive', 'active', 'finalized')
 GOAL_STATES = {'configure': 'inactive', 'activate': 'active', 'deactivate': 'inactive',
                'cleanup': 'unconfigured', 'shutdown': 'finalized'}
+#: The bring-up transitions: the intermediate state a transition event leaves from, the state
+#: it ends in on success, and the one it ends in on failure (an error goes through
+#: ``errorprocessing`` to ``unconfigured``: the node's on_error).
+TRANSITION_STATES = {'configure': ('configuring', 'inactive', 'unconfigured'),
+                     'activate': ('activating', 'active', 'inactive')}
 #: How long a node's lifecycle services may take to appear, and a transition to complete [s]
 #: (a configure designs the controllers: seconds on a loaded 2-core machine).
 SERVICE_TIMEOUT = 60.0
 TRANSITION_TIMEOUT = 60.0
+
+
+def bring_up_steps(names: Sequence[str]) -> list[tuple[str, str]]:
+    """
+    Return the ``(node, transition)`` steps that bring the managed ``names`` up, in order.
+
+    Every node is configured, then every node activated, each in :data:`ACTIVATION_ORDER`
+    (the simulator last); a step starts once the one before it has ended.
+    """
+    managed = [name for name in ACTIVATION_ORDER if name in names]
+    return [(name, transition) for transition in ('configure', 'activate')
+            for name in managed]
+
+
+def write_unconfigured_start(params_file: Path) -> Path:
+    """
+    Write the params file that starts the managed nodes unconfigured (``autostart: false``).
+
+    Beside ``params_file`` (the plan's), as ``lifecycle.yaml``; keyed by node, as the plan's
+    file is, so that given after it, it overrides it (a ``/**`` key would not: the plan's
+    ``/**/NODE`` one comes later in the merge). The plan's own file stays what a node
+    started by hand (``--skip``) reads.
+    """
+    path = params_file.with_name('lifecycle.yaml')
+    path.write_text(yaml.safe_dump({f'/**/{name}': {'ros__parameters': {'autostart': False}}
+                                    for name in ACTIVATION_ORDER}))
+    return path
 
 
 @contextlib.contextmanager

@@ -28,10 +28,10 @@ import threading
 import time
 from typing import Any, IO
 
-from resonant_ctrl.graph.lifecycle import ACTIVATION_ORDER, LifecycleManager, SERVICE_TIMEOUT
+from resonant_ctrl.graph.lifecycle import (
+    ACTIVATION_ORDER, bring_up_steps, LifecycleManager, SERVICE_TIMEOUT, write_unconfigured_start)
 from resonant_ctrl.graph.plan import GraphPlan, LIVE_VIEW, LOGGER, NodeLaunch
 from resonant_ctrl.status import parse_status
-import yaml
 
 STOP_TIMEOUT = 10.0
 #: The recorder writes what is still queued before it exits (``DRAIN_TIMEOUT`` of
@@ -145,16 +145,8 @@ class Supervisor:
             self._readers.append(reader)
 
     def _write_unconfigured_start(self) -> Path:
-        """
-        Write the params file that starts the managed nodes unconfigured (``autostart: false``).
-
-        Keyed by node, as the plan's file is, so that it overrides it; the plan's own file
-        stays what a node started by hand (``--skip``) or by the launch file reads.
-        """
-        path = self.plan.params_file.with_name('lifecycle.yaml')
-        path.write_text(yaml.safe_dump({f'/**/{name}': {'ros__parameters': {'autostart': False}}
-                                        for name in ACTIVATION_ORDER}))
-        return path
+        """Write the params file that starts the managed nodes unconfigured (see _bring_up)."""
+        return write_unconfigured_start(self.plan.params_file)
 
     def _read(self, launch: NodeLaunch, width: int, stream: IO[str]) -> None:
         """Queue each line with its node: a composed process prefixes it (``[controller] ``)."""
@@ -346,15 +338,13 @@ class Supervisor:
             self.failures += [f'{n}: no lifecycle services (~/change_state) after '
                               f'{SERVICE_TIMEOUT:g} s' for n in missing]
             return False
-        for transition in ('configure', 'activate'):
-            for name in managed:
-                ok = lifecycle.change_state(name, transition)
-                self._drain(0.0)
-                if not ok:
-                    if alive():
-                        self.failures.append(f'{name}: {transition} failed (see its ERROR '
-                                             'line)')
-                    return not alive()
+        for name, transition in bring_up_steps(managed):
+            ok = lifecycle.change_state(name, transition)
+            self._drain(0.0)
+            if not ok:
+                if alive():
+                    self.failures.append(f'{name}: {transition} failed (see its ERROR line)')
+                return not alive()
         self._print(f'[run] lifecycle: {", ".join(managed)} active '
                     f'({time.monotonic() - started:.1f} s after the start)')
         return True

@@ -1360,7 +1360,7 @@ def test_launch_file_composes_the_graph_as_run_does():
     # container with its nodes as arguments, which keep their own names.
     launch = (ROOT / 'launch' / 'tracking.launch.py').read_text()
     assert "DeclareLaunchArgument('compose', default_value='false'" in launch
-    assert "compose=LaunchConfiguration('compose').perform(context)" in launch
+    assert "compose=_flag(LaunchConfiguration('compose').perform(context))" in launch
     assert "executable='container' if launch.members else launch.name" in launch
     assert 'arguments=list(launch.members)' in launch
     assert "**({} if launch.members else {'name': launch.name})" in launch
