@@ -27,7 +27,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from resonant_ctrl.sim.motor import zoh_coefficients
 from resonant_ctrl.validation import require_finite, require_positive
-from scipy.signal import lfilter
 
 __all__ = ['chirp', 'check_safety', 'Excitation', 'EXPERIMENTS', 'prbs',
            'predict_joint_motion', 'SafetyReport', 'steps', 'SWEEPS']
@@ -342,6 +341,9 @@ def predict_joint_motion(voltages: ArrayLike, gain: float, time_constant: float,
         Joint angle at the start [rad].
 
     """
+    # Here, not at the top: every node imports this module (through the configuration) and
+    # none calls this; scipy.signal would add 0.4 s to each node's start.
+    from scipy.signal import lfilter
     u = np.asarray(voltages, dtype=float).reshape(-1)
     a12, a22, b1, b2 = zoh_coefficients(gain, time_constant, ts)
     # omega_{k+1} = a22 omega_k + b2 u_k;  theta_{k+1} = theta_k + a12 omega_k + b1 u_k.

@@ -58,9 +58,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from resonant_ctrl.sim.motor import zoh_coefficients
 from resonant_ctrl.validation import require_positive
-from scipy.optimize import least_squares
-from scipy.signal import lfilter
-from scipy.stats import t as student_t
+# scipy.optimize, .signal and .stats are imported in the functions that use them: every node
+# and every resonant-ctrl command load this module (through the package and the identify
+# command's parser), and only a fit needs them (0.6 s more at each start otherwise).
 
 __all__ = ['Estimate', 'identify_joint', 'identify_joints', 'JointIdentification', 'LOADS',
            'merged_settings', 'simulate_joint']
@@ -255,6 +255,7 @@ def _simulate(u: NDArray[np.float64], gain: float, time_constant: float, vc: flo
               load: tuple[float, float, float], ratio: float, theta0: float, omega0: float,
               ts: float) -> NDArray[np.float64]:
     """Return the motor angles ``theta_k`` (``theta_0 = theta0``) of the model [rad]."""
+    from scipy.signal import lfilter
     a12, alpha, c2, one_minus = zoh_coefficients(1.0, time_constant, ts)
     g0, gc, gs = load
     n = u.size
@@ -488,6 +489,7 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
                                          (x * scales).tolist()))
     dof = n - x.size
     s2 = float(residual @ residual) / max(dof, 1)
+    from scipy.stats import t as student_t
     quantile = float(student_t.ppf(0.5 * (1.0 + confidence), max(dof, 1)))
     # Covariance of the physical parameters from the column-normalised Jacobian (conditioning).
     jp = jac / scales
@@ -695,6 +697,7 @@ def _output_error(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: flo
     x0 = np.array(start) / scale
     lower = np.full(x0.size, -np.inf)
     lower[1] = 1e-3 * ts / scale[1]                   # T > 0
+    from scipy.optimize import least_squares
     solution = least_squares(residual, x0, bounds=(lower, np.inf), method='trf',
                              x_scale='jac', xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
     return (np.asarray(solution.x, dtype=float), scale, np.asarray(solution.jac, dtype=float),
