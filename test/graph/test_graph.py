@@ -3,8 +3,9 @@ The real node graph, as separate processes started by ``resonant-ctrl run``.
 
 One 5-loop lockstep run with recording is shared by several checks: the per-loop error pattern
 of the paper's Table 1, nothing lost, and bit-for-bit agreement with the pure-Python closed-loop
-simulation of the same configuration (the oracle). Two more runs check determinism, one of them
-composed (``--compose``: the four nodes in one process).
+simulation of the same configuration (the oracle). One 1-loop run as a user types it (with the
+analysis) is checked for its progress and report, and against two more runs for determinism,
+one of them composed (``--compose``: the four nodes in one process), one live (``--live``).
 """
 
 from pathlib import Path
@@ -34,6 +35,13 @@ def five_loops(tmp_path_factory):
     result = resonant_ctrl('run', '--mode', 'lockstep', '--loops', LOOPS, '--bag', bag,
                            '--no-analysis')
     return bag, result
+
+
+@pytest.fixture(scope='module')
+def one_loop(tmp_path_factory):
+    """One loop as ``resonant-ctrl run --loops 1 --bag DIR`` runs it: the analysis included."""
+    bag = tmp_path_factory.mktemp('graph') / 'one'
+    return bag, resonant_ctrl('run', '--loops', 1, '--bag', bag)
 
 
 def oracle(steps):
@@ -115,14 +123,19 @@ def test_a_lemniscate_run_equals_the_closed_loop_oracle(tmp_path):
     assert errors[1] < 0.01  # measured 0.0047862 mm (simulate_run)
 
 
-def test_two_lockstep_runs_are_identical_separate_or_composed(tmp_path):
+def test_two_lockstep_runs_are_identical_separate_or_composed(one_loop, tmp_path):
     """Deterministic, the same whether the nodes run in their processes or in one, live or not."""
     tables = []
     data = []
-    for name, layout in (('separate', ()), ('composed', ('--compose',)),
+    # The separate processes: the run of test_run_prints_progress_and_table (its analysis
+    # runs after the graph, on the bag).
+    for name, layout in (('separate', None), ('composed', ('--compose',)),
                          ('live', ('--live', 0))):
-        bag = tmp_path / name
-        result = resonant_ctrl('run', '--loops', 1, '--bag', bag, '--no-analysis', *layout)
+        if layout is None:
+            bag, result = one_loop
+        else:
+            bag = tmp_path / name
+            result = resonant_ctrl('run', '--loops', 1, '--bag', bag, '--no-analysis', *layout)
         # The supervisor read each node's lines out of the composed process.
         assert '[run] lifecycle: controller, ik, trajectory, motor_sim active' in result.stdout
         assert re.search(r'^\[motor_sim +\] \[INFO\] finished: ', result.stdout, re.M)
@@ -136,9 +149,8 @@ def test_two_lockstep_runs_are_identical_separate_or_composed(tmp_path):
         assert np.array_equal(a, b) and np.array_equal(a, c)
 
 
-def test_run_prints_progress_and_table(tmp_path):
-    bag = tmp_path / 'one'
-    result = resonant_ctrl('run', '--loops', 1, '--bag', bag)
+def test_run_prints_progress_and_table(one_loop):
+    bag, result = one_loop
     assert '[run] loop 1 of 1' in result.stdout
     assert 'Table 1' in result.stdout or 'loop' in result.stdout.lower()
     assert Path(str(bag) + '_report', 'report.md').is_file()
