@@ -1,11 +1,11 @@
 """
 Time one 1 kHz cycle of the controllers: the library ``step``, the bank, and the node's path.
 
-    .venv/bin/python bench/controller_step.py [--cycles 20000] [--no-node]
+    .venv/bin/python bench/controller_step.py [--cycles 20000] [--repeat 7] [--no-node]
 
 Library: ``DiscreteController.step`` (one joint) and ``ControllerBank.update`` (three joints;
-also for H = 1..5 resonant pairs, the parallel form up to 2 and the cascade from 3), best of 7
-``timeit`` repeats. Floor: one hand-written float biquad update per joint, in the
+also for H = 1..5 resonant pairs, the parallel form up to 2 and the cascade from 3), best of
+``--repeat`` ``timeit`` repeats (7). Floor: one hand-written float biquad update per joint, in the
 same run.
 
 Node: a real ``ControllerNode`` (the default config's controller section; after
@@ -48,8 +48,8 @@ def best_us(statement: Callable[[], Any], number: int = 20000, repeat: int = 7) 
     return min(timeit.repeat(statement, number=number, repeat=repeat)) / number * 1e6
 
 
-def library() -> dict[str, float]:
-    """Return µs per call of the controller library and of the hand-written floor."""
+def library(repeat: int = 7) -> dict[str, float]:
+    """Return µs per call of the library and of the hand-written floor, best of ``repeat``."""
     design = design_resonant(MotorPlant(), 10 * PAPER_T, OMEGA0)
     controller = DiscreteController(discretize(design), 24.0)
     bank = ControllerBank(BankSettings(
@@ -80,14 +80,14 @@ def library() -> dict[str, float]:
         many = ControllerBank(BankSettings(
             tuple(JointTuning(22.515, PAPER_T, n, 10 * PAPER_T, 24.0) for n in PAPER_GEAR_RATIOS),
             OMEGA0, 1e-3, 'tustin_prewarp', 'back_calculation', h))
-        per_h[f'bank_h{h}'] = best_us(lambda: many.update(setpoint, measured))
+        per_h[f'bank_h{h}'] = best_us(lambda: many.update(setpoint, measured), repeat=repeat)
     return {
         **per_h,
-        'step': best_us(lambda: controller.step(0.001)),
-        'bank': best_us(lambda: bank.update(setpoint, measured)),
-        'biquad': best_us(biquad),
-        'biquads': best_us(biquads),
-        'numpy': best_us(numpy_three),
+        'step': best_us(lambda: controller.step(0.001), repeat=repeat),
+        'bank': best_us(lambda: bank.update(setpoint, measured), repeat=repeat),
+        'biquad': best_us(biquad, repeat=repeat),
+        'biquads': best_us(biquads, repeat=repeat),
+        'numpy': best_us(numpy_three, repeat=repeat),
     }
 
 
@@ -213,9 +213,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--cycles', type=int, default=10000)
     parser.add_argument('--paced', type=int, default=2500,
                         help='cycles at 1 kHz with the reader (per measurement)')
+    parser.add_argument('--repeat', type=int, default=7,
+                        help='timeit repeats of each library figure (the best counts)')
     parser.add_argument('--no-node', action='store_true', help='library figures only')
     args = parser.parse_args(argv)
-    lib = library()
+    if args.repeat < 1:
+        parser.error(f'--repeat must be >= 1, got {args.repeat}')
+    lib = library(args.repeat)
     rows = [
         ('DiscreteController.step, one joint', lib['step']),
         ('ControllerBank.update, three joints', lib['bank']),
@@ -230,17 +234,18 @@ def main(argv: list[str] | None = None) -> int:
     sys.stdout.flush()
     figures = [
         figure('ControllerBank.update, three joints', lib['bank'], 'us', lib['biquads'],
-               target=10.0, note='best of 7 timeit repeats; floor: three hand-written biquads'),
+               target=10.0,
+               note=f'best of {args.repeat} timeit repeats; floor: three hand-written biquads'),
         figure('DiscreteController.step, one joint', lib['step'], 'us', lib['biquad'],
                note='floor: one hand-written biquad'),
     ] + [
         figure(f'ControllerBank.update, three joints, H = {h} resonant pairs',
                lib[f'bank_h{h}'], 'us', lib['biquads'], target=10.0,
                note=('parallel form' if h <= 2 else 'cascade of sections')
-               + '; best of 7 timeit repeats; floor: three hand-written biquads')
+               + f'; best of {args.repeat} timeit repeats; floor: three hand-written biquads')
         for h in range(1, 6)
     ]
-    details: dict[str, Any] = {'library_us': lib}
+    details: dict[str, Any] = {'library_us': lib, 'repeat': args.repeat}
     if not args.no_node:
         os.environ['ROS_DOMAIN_ID'] = str(benchlib.domain('controller'))
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

@@ -60,7 +60,8 @@ class Step:
 
 #: In the order of ``run_all.py``, then the soak and the benchmarks run by hand.
 STEPS = (
-    Step('controller_step', 'controller_step.py', ('--cycles', '200', '--paced', '100')),
+    Step('controller_step', 'controller_step.py', ('--cycles', '200', '--paced', '100',
+                                                   '--repeat', '1')),
     Step('mujoco_step', 'mujoco_step.py', ('--steps', '50', '--repeat', '1')),
     Step('paths', 'paths.py', ('--number', '200', '--repeat', '1', '--accuracy', '50')),
     Step('executor', 'executor_idle.py', ('--seconds', '0.5')),
@@ -72,11 +73,11 @@ STEPS = (
                                      '--repeat', '1')),
     Step('logger', 'logger_throughput.py', (
         '--hold', '1', '--floor-hold', '0.5', '--types', 'joint_state',
-        '--compressions', 'zstd,none', '--start', '1000', '--max-rate', '1500',
+        '--compressions', 'zstd', '--start', '1000', '--max-rate', '1500',
         '--level-seconds', '0.25', '--writer-messages', '5000')),
     Step('tune_parallel', 'tune_parallel.py', ('--factors', '3', '10', '--harmonics', '1',
                                                '--loops', '2', '--repeat', '1', '--large', '2',
-                                               '--large-repeat', '1')),
+                                               '--large-repeat', '1', '--tries', '1')),
     Step('soak', 'realtime_loop.py', ('--soak', '1', '--warmup', '0.5')),
     Step('floor_variants', 'floor_variants.py', ('--seconds', '0.2')),
     Step('graph_variants', 'graph_variants.py', ('--loops', '1', '--seconds', '1',
