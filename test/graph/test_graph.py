@@ -156,7 +156,9 @@ def test_run_prints_progress_and_table(one_loop):
     assert Path(str(bag) + '_report', 'report.md').is_file()
 
 
-REALTIME_BOUND_MM = 0.05  # 7x the lockstep figure: a correctness bound for a loaded machine
+# 14x the lockstep figure (0.00714 mm): the test's own bound, independent of the model the run
+# checks itself against (10x its closed loop with the recorded answer delay, about 0.071 mm).
+REALTIME_BOUND_MM = 0.1
 
 
 def test_realtime_tracks_on_the_wall_clock(tmp_path):
