@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import os
 from pathlib import Path
 import sys
 
@@ -68,6 +69,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help='write the run configuration with the identified values (a '
                              'params file for --config)')
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
+    parser.add_argument('--jobs', type=int, default=None, metavar='N',
+                        help='worker processes for the fits, >= 1 (default: the number of '
+                             f'cores, {os.cpu_count()} here; 1 = one after the other, in '
+                             'this process); the results do not depend on it')
     parser.set_defaults(handler=run)
     return parser
 
@@ -107,11 +112,15 @@ def run(args: argparse.Namespace) -> int:
     except (BagReadError, MissingTopicsError, ValueError) as error:
         print(f'resonant-ctrl identify: error: {error}', file=sys.stderr)
         return 2
+    if args.jobs is not None and args.jobs < 1:
+        print(f'resonant-ctrl identify: error: --jobs must be >= 1, got {args.jobs}',
+              file=sys.stderr)
+        return 2
     window = friction_shape_window(record) if args.friction == 'soft' else None
     results = identify_joints(record.time, record.voltages, record.positions,
                               record.gear_ratios, joints=list(JOINTS),
                               friction=args.friction, load=args.load, coupling=args.coupling,
-                              shape_window=window)
+                              shape_window=window, jobs=args.jobs or os.cpu_count() or 1)
     figures = _design_figures(record, results)
     if args.json:
         print(json.dumps({

@@ -709,9 +709,12 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
     if res > 0.0:
         grid = _quantisation_covariance(jp / norms, theta + ratio * residual, ratio * res,
                                         ratio)
-        scale = np.sqrt(np.maximum(np.diag(grid), np.diag(covariance))
-                        / np.maximum(np.diag(covariance), 1e-300))
-        covariance = covariance * np.outer(scale, scale)
+        if np.all(np.diag(covariance) > 0.0):
+            scale = np.sqrt(np.maximum(np.diag(grid), np.diag(covariance))
+                            / np.diag(covariance))
+            covariance = covariance * np.outer(scale, scale)
+        else:  # an exact fit (no residual): the rounding alone
+            covariance = covariance + grid
     covariance = covariance / np.outer(norms, norms)
     notes.append(f'covariance: residual correlated over {lags} samples (Newey-West sandwich '
                  'with Bartlett weights; s^2 (J^T J)^-1 for a white residual)')
@@ -813,11 +816,7 @@ def _covariance(jac: NDArray[np.float64], residual: NDArray[np.float64], s2: flo
     lags = min(max(2 * lags, 2 * hold), n // 4)
     if lags == 0:
         return np.asarray(white, dtype=float), 0
-    scores = jac * residual[:, None]
-    middle = scores.T @ scores
-    for lag in range(1, lags + 1):
-        cross = scores[:-lag].T @ scores[lag:]
-        middle += (1.0 - lag / (lags + 1.0)) * (cross + cross.T)
+    middle = _bartlett_sum(jac * residual[:, None], lags)
     sandwich = inverse @ middle @ inverse * (n / max(n - jac.shape[1], 1))
     larger = np.diag(sandwich) >= np.diag(white)
     if not np.all(larger):
@@ -825,6 +824,25 @@ def _covariance(jac: NDArray[np.float64], residual: NDArray[np.float64], s2: flo
                         / np.maximum(np.diag(sandwich), 1e-300))
         sandwich = sandwich * np.outer(scale, scale)
     return np.asarray(sandwich, dtype=float), lags
+
+
+def _bartlett_sum(scores: NDArray[np.float64], lags: int) -> NDArray[np.float64]:
+    """
+    Return ``sum_{|l| <= lags} (1 - |l| / (lags + 1)) sum_k g_k g_{k+l}^T`` (rows ``g_k``).
+
+    Through the spectrum (zero-padded to twice the length, so no lag wraps round):
+    ``sum_l w_l r_ij(l) = (1/M) sum_f conj(G_i(f)) G_j(f) W(f)``, ``W`` the transform of the
+    lag window, in ``O(n p^2)`` instead of ``O(n p^2 lags)``.
+    """
+    size = 2 * scores.shape[0]
+    spectra = np.fft.rfft(scores, size, axis=0)
+    window = np.zeros(size)
+    window[:lags + 1] = 1.0 - np.arange(lags + 1) / (lags + 1.0)
+    window[size - lags:] = window[1:lags + 1][::-1]
+    weights = np.fft.rfft(window).real
+    weights[1:-1] *= 2.0                       # the other half of the spectrum (size is even)
+    return np.asarray(np.real(spectra.conj().T @ (weights[:, None] * spectra)) / size,
+                      dtype=float)
 
 
 def _quantisation_covariance(jac: NDArray[np.float64], simulated: NDArray[np.float64],
@@ -974,7 +992,7 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
                     load: str | Sequence[str] = 'none',
                     resolutions: Sequence[float | None] | None = None,
                     confidence: float = 0.95, coupling: bool = False,
-                    shape_window: tuple[int, int] | None = None,
+                    shape_window: tuple[int, int] | None = None, jobs: int = 1,
                     ) -> tuple[JointIdentification, ...]:
     """
     Identify every joint of a record (each on its own: the drives are decoupled).
@@ -1002,6 +1020,9 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
         :data:`EXTENDED_GAIN` or more, named in the notes).
     shape_window
         As :func:`identify_joint`.
+    jobs
+        Worker processes for the fits (one per joint, two with ``coupling``), >= 1; 1 fits
+        them one after the other in this process. The results do not depend on it.
 
     Returns
     -------
@@ -1011,7 +1032,7 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
     Raises
     ------
     ValueError
-        If the shapes disagree, or as :func:`identify_joint`.
+        If the shapes disagree, ``jobs`` is not an integer >= 1, or as :func:`identify_joint`.
 
     """
     u = np.asarray(voltages, dtype=float)
@@ -1030,15 +1051,20 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
             raise ValueError(f'{label} must have {count} entries (one per joint), got '
                              f'{len(values)}')
     ts = float(np.mean(np.diff(np.asarray(time, dtype=float))))
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f'jobs must be an integer >= 1 (1 = one after the other, in this '
+                         f'process), got {jobs!r}')
+    variants = (False, True) if coupling else (None,)
+    tasks = [(time, u[:, j], q[:, j], gear_ratios[j], names[j], frictions[j], loads[j],
+              res[j], confidence,
+              None if extended is None else chain_regressors(q, ts, j, extended=extended),
+              shape_window) for j in range(count) for extended in variants]
+    fits = _run_fits(tasks, jobs)
     results = []
     for j in range(count):
-        def fit(inputs: Mapping[str, ArrayLike] | None) -> JointIdentification:
-            return identify_joint(time, u[:, j], q[:, j], gear_ratios[j], names[j],
-                                  frictions[j], loads[j], res[j], confidence,
-                                  coupling=inputs, shape_window=shape_window)
-        result = fit(chain_regressors(q, ts, j) if coupling else None)
+        result = fits[j * len(variants)]
         if coupling:
-            extended = fit(chain_regressors(q, ts, j, extended=True))
+            extended = fits[j * len(variants) + 1]
             better = extended.residual_rms < (1.0 - EXTENDED_GAIN) * result.residual_rms
             note = (f'extended coupling inputs: residual {extended.residual_rms:.3g} against '
                     f'{result.residual_rms:.3g} rad RMS: '
@@ -1047,3 +1073,23 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
                              notes=(extended if better else result).notes + (note,))
         results.append(result)
     return tuple(results)
+
+
+def _fit_task(task: tuple) -> JointIdentification:
+    """One joint's fit: :func:`identify_joint` of the arguments ``task`` holds, in order."""
+    *arguments, coupling, shape_window = task
+    return identify_joint(*arguments, coupling=coupling, shape_window=shape_window)
+
+
+def _run_fits(tasks: Sequence[tuple], jobs: int) -> list[JointIdentification]:
+    """Run :func:`_fit_task` over ``tasks`` on ``jobs`` worker processes; results in order."""
+    workers = min(jobs, len(tasks))
+    if workers <= 1:
+        return [_fit_task(task) for task in tasks]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    # fork where the platform has it: the workers start with numpy and scipy imported.
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context('fork' if 'fork' in methods else None)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        return list(pool.map(_fit_task, tasks))

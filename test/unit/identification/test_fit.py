@@ -256,3 +256,36 @@ def test_friction_model_names_the_choices():
     t = np.arange(100) * 1e-3
     with pytest.raises(ValueError, match='friction must be one of'):
         identify_joint(t, np.sin(t), np.cos(t), 100.0, friction='viscous')
+
+
+def test_the_spectral_bartlett_sum_is_the_sum_over_lags():
+    from resonant_ctrl.identification.fit import _bartlett_sum
+    rng = np.random.default_rng(3)
+    for n, lags in ((400, 1), (401, 37), (64, 16)):
+        scores = rng.standard_normal((n, 4)) + np.linspace(0.0, 2.0, n)[:, None]
+        direct = scores.T @ scores
+        for lag in range(1, lags + 1):
+            cross = scores[:-lag].T @ scores[lag:]
+            direct += (1.0 - lag / (lags + 1.0)) * (cross + cross.T)
+        np.testing.assert_allclose(_bartlett_sum(scores, lags), direct, rtol=1e-12,
+                                   atol=1e-12 * np.max(np.abs(direct)))
+
+
+def test_fits_on_worker_processes_equal_the_fits_in_this_process(recorder):
+    # With the coupling inputs both sets are fitted per joint: six fits on two workers.
+    bank = MotorBank.paper()
+    signal = chirp(2.0, f0=0.5, f1=20.0, duration=1.0)
+    records = [recorder(signal, motor) for motor in bank.motors]
+    t = records[0][0]
+    u = np.column_stack([r[1] for r in records])
+    q = np.column_stack([r[2] for r in records])
+    here = identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction='none', coupling=True)
+    workers = identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction='none', coupling=True,
+                              jobs=2)
+    assert [r.joint for r in workers] == ['joint1', 'joint2', 'joint3']
+    for a, b in zip(here, workers):
+        assert a.estimates == b.estimates and a.notes == b.notes
+        assert a.residual_rms == b.residual_rms
+    for jobs in (0, 1.5, True):
+        with pytest.raises(ValueError, match='jobs must be an integer >= 1'):
+            identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction='none', jobs=jobs)
