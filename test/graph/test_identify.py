@@ -1,6 +1,9 @@
 """
 ``run --experiment`` then ``resonant-ctrl identify`` on the bag: the motors the run was made with.
 
+Then the whole chain on the MuJoCo arm: excitation run, identify, tune, run, with nothing read
+from the simulator's internals (the test reads them, to check).
+
 A two-loop lockstep run of the graph (the linear plant, the paper's motors, a 65536 counts/rev
 encoder) with the PRBS experiment, recorded. The graph applies the excitation as the
 closed-loop oracle does, command for command. ``identify`` pairs the commands and states by
@@ -11,13 +14,16 @@ takes.
 """
 
 import json
+import shlex
 
 import numpy as np
 import pytest
 from resonant_ctrl.bag.reader import BagReader
-from resonant_ctrl.config import load_params_file
+from resonant_ctrl.analysis.report import analyze
+from resonant_ctrl.config import load_params_file, load_run_config
 from resonant_ctrl.config.record import recorded_run_config, RUN_CONFIG_RECORD
 from resonant_ctrl.study import simulate_run
+from support import ROOT
 from support.ros import resonant_ctrl
 
 pytestmark = pytest.mark.graph
@@ -59,3 +65,54 @@ def test_an_experiment_run_identifies_the_motors_through_the_encoder(tmp_path):
     assert controller['experiment']['kind'] == 'none'
     design = resonant_ctrl('design', '--config', written, '--joint', 'joint2')
     assert 'G(s) = 22.51' in design.stdout
+
+
+#: The MuJoCo arm's experiment: the paper's motors in the rigid arm, the fine encoder, a
+#: quarter of a volt of PRBS (more makes its fast reversals dominate the friction's fit).
+MUJOCO_EXPERIMENT = ('-p', 'motor_sim:dynamics:=mujoco',
+                     '-p', 'motor_sim:encoder_counts_per_rev:=65536',
+                     '-p', 'controller:experiment.amplitude:=[0.25,0.25,0.25]')
+#: The issue's target for the tuned design from identified values: 10x below the paper.
+CHAIN_TARGET_MM = 1.36e-3
+
+
+def test_the_chain_on_the_rigid_arm_identifies_tunes_and_tracks_as_simulated(tmp_path):
+    """Excitation run, identify, tune (Ms <= 1.6), run: the MuJoCo arm from its own record."""
+    bag = tmp_path / 'experiment'
+    resonant_ctrl('run', '--loops', 2, '--experiment', 'prbs', '--bag', bag, '--no-analysis',
+                  *MUJOCO_EXPERIMENT, timeout=300)
+    written = tmp_path / 'identified.yaml'
+    found = json.loads(resonant_ctrl('identify', bag, '--load', 'gravity', '--friction', 'soft',
+                                     '--coupling', '--json', '--write', written,
+                                     timeout=900).stdout)
+    # The truth, from the model the simulator built (what the chain itself never reads).
+    arm = load_run_config(ROOT / 'config' / 'tracking.yaml', {'motor_sim': {'dynamics': 'mujoco'}})
+    coulomb = arm.simulator.friction_voltages(arm.controller_plants)
+    lead, _ = arm.motor_bank().soft_friction()
+    for (joint, data), truth in zip(found['joints'].items(), coulomb):
+        estimates = data['estimates']
+        # Targets: the effective K to 1 % (the motors' own: the links add inertia, not gain),
+        # the Coulomb friction to 5 %. Measured: <= 0.01 % and <= 0.03 %.
+        assert estimates['K']['value'] == pytest.approx(TRUTH['K'], rel=0.01), joint
+        assert estimates['friction_voltage']['value'] == pytest.approx(truth, rel=0.05), joint
+        assert estimates['friction_lead']['value'] == pytest.approx(lead, rel=0.05), joint
+        assert data['not_identified'].keys() <= {'load_sin'}, (joint, data['not_identified'])
+        # The design's robustness against the model off by the identified uncertainty.
+        design = data['design']
+        assert 1.0 < design['Ms'] <= design['Ms_worst'] < 2.0, (joint, design)
+
+    tuned = resonant_ctrl('tune', '--config', written, '--harmonics', 2, '--factors', 14, 12,
+                          10, '--loops', 2, '--ms-max', 1.6, '--no-progress').stdout
+    best = json.loads(resonant_ctrl('tune', '--config', written, '--harmonics', 2, '--factors',
+                                    14, 12, 10, '--loops', 2, '--ms-max', 1.6, '--json',
+                                    '--no-progress').stdout)['best']
+    assert best['feasible'] and best['ms'] <= 1.6
+    (line,) = [line for line in tuned.splitlines() if line.startswith('run it: ')]
+    command = shlex.split(line[len('run it: '):])
+    assert command[:2] == ['resonant-ctrl', 'run'] and str(written) in command
+    final = tmp_path / 'tuned'
+    resonant_ctrl(*command[1:], '--loops', 2, '--bag', final, '--no-analysis', timeout=300)
+    errors = [loop.max_error_mm for loop in analyze(final).table.loops]
+    # The graph equals the simulation tune ran of the same settings, and meets the target.
+    assert errors == pytest.approx(best['max_error_mm'], rel=1e-9)
+    assert errors[1] <= CHAIN_TARGET_MM, errors
