@@ -18,8 +18,8 @@ import shlex
 
 import numpy as np
 import pytest
-from resonant_ctrl.bag.reader import BagReader
 from resonant_ctrl.analysis.report import analyze
+from resonant_ctrl.bag.reader import BagReader
 from resonant_ctrl.config import load_params_file, load_run_config
 from resonant_ctrl.config.record import recorded_run_config, RUN_CONFIG_RECORD
 from resonant_ctrl.study import simulate_run
