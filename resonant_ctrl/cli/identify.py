@@ -120,12 +120,14 @@ def run(args: argparse.Namespace) -> int:
     results = identify_joints(record.time, record.voltages, record.positions,
                               record.gear_ratios, joints=list(JOINTS),
                               friction=args.friction, load=args.load, coupling=args.coupling,
-                              shape_window=window, jobs=args.jobs or os.cpu_count() or 1)
+                              resolutions=list(record.resolutions), shape_window=window,
+                              jobs=args.jobs or os.cpu_count() or 1)
     figures = _design_figures(record, results)
     if args.json:
         print(json.dumps({
             'bag': str(args.bag), 'mode': record.mode, 'samples': len(record.time),
-            'skipped': record.skipped, 'joint_names': list(record.joint_names),
+            'skipped': record.skipped, 'bridged': record.bridged, 'held': record.held,
+            'joint_names': list(record.joint_names),
             'joints': {joint: {
                 'estimates': {name: {'value': e.value, 'low': e.low, 'high': e.high,
                                      'unit': e.unit} for name, e in r.estimates.items()},
@@ -137,6 +139,8 @@ def run(args: argparse.Namespace) -> int:
         print(f'{args.bag}: {record.mode}, {len(record.time)} samples'
               + (f' ({record.skipped} left out: not on the longest stretch of the grid)'
                  if record.skipped else '')
+              + (f'; {record.bridged} missing states interpolated' if record.bridged else '')
+              + (f'; {record.held} missing commands held' if record.held else '')
               + f', joints {", ".join(record.joint_names)}')
         for joint, result in zip(JOINTS, results):
             print(result.summary())

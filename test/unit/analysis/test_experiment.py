@@ -44,3 +44,20 @@ def test_the_shape_is_fitted_on_the_tracking_after_the_excitation():
     assert friction_shape_window(_record(config)) == (5200, 9688)
     assert friction_shape_window(_record(config, samples=5600)) is None   # too little after
     assert friction_shape_window(_record(load_run_config(default_config()))) is None
+
+
+def test_each_sample_holds_the_mean_of_what_was_applied_over_it():
+    from resonant_ctrl.analysis.experiment import applied_voltages
+    ms = 1_000_000
+    grid = np.arange(4, dtype=np.int64) * ms
+    stamps = np.array([0, 1, 2, 3], dtype=np.int64) * ms
+    # Command 0 at 0.25 ms; 1 at 1.5 ms; 2 late, at 3.25 ms, after 3 (3.1 ms): 2 is dropped.
+    arrivals = np.array([250_000, 1_500_000, 3_250_000, 3_100_000], dtype=np.int64)
+    volts = np.array([[1.0], [2.0], [3.0], [4.0]])
+    out = applied_voltages(grid, ms, stamps, arrivals, volts)[:, 0]
+    # Before the first command the first one is taken as held (no earlier one is known).
+    assert out == pytest.approx([1.0, 0.5 * 1.0 + 0.5 * 2.0, 2.0, 0.1 * 2.0 + 0.9 * 4.0])
+    # A command is never applied before its stamp, and one that never came is held over.
+    early = applied_voltages(grid[:2], ms, stamps[[0, 2]], np.array([0, 1_200_000]),
+                             volts[[0, 2]])[:, 0]
+    assert early == pytest.approx([1.0, 1.0])
