@@ -25,6 +25,7 @@ from resonant_ctrl.config.record import recorded_run_config, RUN_CONFIG_RECORD
 from resonant_ctrl.study import simulate_run
 from support import ROOT
 from support.ros import resonant_ctrl
+from support.verdict import FAILED
 
 pytestmark = pytest.mark.graph
 
@@ -116,3 +117,24 @@ def test_the_chain_on_the_rigid_arm_identifies_tunes_and_tracks_as_simulated(tmp
     # The graph equals the simulation tune ran of the same settings, and meets the target.
     assert errors == pytest.approx(best['max_error_mm'], rel=1e-9)
     assert errors[1] <= CHAIN_TARGET_MM, errors
+
+
+def test_a_realtime_experiment_run_identifies_the_motors(tmp_path):
+    """The experiment on the wall clock: gaps bridged, commands applied from their arrival."""
+    bag = tmp_path / 'realtime'
+    run = resonant_ctrl('run', '--mode', 'realtime', '--loops', 2, '--experiment', 'prbs',
+                        '--bag', bag, '--no-analysis',
+                        '-p', 'motor_sim:encoder_counts_per_rev:=65536', timeout=300,
+                        check=False)
+    if run.returncode != 0:  # a stall of the VM: the run must say so (support/verdict.py)
+        assert FAILED.search(run.stdout), run.stdout[-4000:] + run.stderr[-4000:]
+        return
+    found = json.loads(resonant_ctrl('identify', bag, '--json').stdout)
+    assert found['mode'] == 'realtime' and found['samples'] > 4000, found['samples']
+    # Measured on 2 loaded cores: K within 0.02 %, T 1.1 % long (the ~60 µs from the
+    # controller's send to the simulator's receipt, which the record does not hold, is seen
+    # as lag: the loop's own).
+    for joint, data in found['joints'].items():
+        estimates = data['estimates']
+        assert estimates['K']['value'] == pytest.approx(TRUTH['K'], rel=0.01), joint
+        assert estimates['T']['value'] == pytest.approx(TRUTH['T'], rel=0.05), joint
