@@ -7,9 +7,12 @@ arrival, a fraction of a sample later). So the record pairs ``/motor_commands`` 
 voltages) with ``/joint_states`` (position) by stamp, on the sample grid. A realtime record
 misses samples (skipped by the simulator or a driver, lost by the recorder): a missing state is
 interpolated and a missing command held (the amplifier holds the last one) over gaps of up to
-:data:`MAX_BRIDGED` samples, and the longest stretch without a longer gap is kept. Joints are found by the names the recording carries: the
-run configuration's ``joint_names`` (a real arm's driver names), else ``joint1..3``. The gear
-ratios come from the recorded run configuration (the fit's ``K`` is the motor's, behind them).
+:data:`MAX_BRIDGED` samples, and the longest stretch without a longer gap is kept. In a
+realtime record each sample's voltage is the mean of what was applied over it, each command
+from its send time (:func:`applied_voltages`). Joints are found by the names the recording
+carries: the run configuration's ``joint_names`` (a real arm's driver names), else
+``joint1..3``. The gear ratios come from the recorded run configuration (the fit's ``K`` is the
+motor's, behind them).
 """
 
 from __future__ import annotations

@@ -11,7 +11,6 @@ breaks the record. The motor angles are the exact response to that timeline, qua
 
 import numpy as np
 import pytest
-import yaml
 from resonant_ctrl.analysis.experiment import MAX_BRIDGED, read_record
 from resonant_ctrl.bag.writer import BagWriter
 from resonant_ctrl.config import load_run_config
@@ -21,6 +20,7 @@ from resonant_ctrl.identification import identify_joints, prbs
 from resonant_ctrl.motor import PAPER_GEAR_RATIOS, PAPER_K, PAPER_T
 from sensor_msgs.msg import JointState
 from support.bags import cdr, stamp
+import yaml
 
 TS_NS = 1_000_000
 SAMPLES = 8000
