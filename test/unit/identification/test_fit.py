@@ -26,14 +26,16 @@ def resolution(ratio):
     return 2.0 * math.pi / (COUNTS * ratio)
 
 
+def paper_records(recorder, signal):
+    """Return ``(t, u, q)`` of the paper's three drives, no friction, under ``signal``."""
+    records = [recorder(signal, motor) for motor in MotorBank.paper().motors]
+    return (records[0][0], np.column_stack([r[1] for r in records]),
+            np.column_stack([r[2] for r in records]))
+
+
 def test_linear_plant_is_recovered_exactly(recorder):
     # (a) The paper's three drives, no friction, ideal sensor, driven by a chirp.
-    bank = MotorBank.paper()
-    signal = chirp(2.0, f0=0.5, f1=40.0, duration=3.0)
-    records = [recorder(signal, motor) for motor in bank.motors]
-    t = records[0][0]
-    u = np.column_stack([r[1] for r in records])
-    q = np.column_stack([r[2] for r in records])
+    t, u, q = paper_records(recorder, chirp(2.0, f0=0.5, f1=40.0, duration=3.0))
     results = identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction='none')
     for result in results:
         assert result.value('K') == pytest.approx(K, rel=1e-3)
@@ -273,12 +275,7 @@ def test_the_spectral_bartlett_sum_is_the_sum_over_lags():
 
 def test_fits_on_worker_processes_equal_the_fits_in_this_process(recorder):
     # With the coupling inputs both sets are fitted per joint: six fits on two workers.
-    bank = MotorBank.paper()
-    signal = chirp(2.0, f0=0.5, f1=20.0, duration=1.0)
-    records = [recorder(signal, motor) for motor in bank.motors]
-    t = records[0][0]
-    u = np.column_stack([r[1] for r in records])
-    q = np.column_stack([r[2] for r in records])
+    t, u, q = paper_records(recorder, chirp(2.0, f0=0.5, f1=20.0, duration=1.0))
     here = identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction='none', coupling=True)
     workers = identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction='none', coupling=True,
                               jobs=2)
