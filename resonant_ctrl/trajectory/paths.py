@@ -460,6 +460,8 @@ class _Numerical(_Placed):
         raise NotImplementedError
 
     def _speed(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        # |q'(t)|. The quadrature and Newton's method call it most: Lemniscate and Lissajous12
+        # override it with the same floating-point operations less those of q and q''.
         d1 = self._curve(t)[1]
         return np.hypot(d1[..., 0], d1[..., 1])
 
@@ -597,6 +599,15 @@ class Lemniscate(_Numerical):
             for num, num1, num2 in ((u, du, ddu), (w, dw, ddw))], -1)
         return a * q, a * first, a * second
 
+    def _speed(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        a = self.a
+        c, s = np.cos(t), np.sin(t)
+        d = 1.0 + s * s
+        dd = 2.0 * s * c
+        u, w = c, s * c
+        du, dw = -s, c * c - s * s
+        return np.hypot(a * ((du * d - u * dd) / d ** 2), a * ((dw * d - w * dd) / d ** 2))
+
     def _curve_scalar(self, t: float) -> tuple[float, float, float, float, float, float]:
         a = self.a
         c, s = math.cos(t), math.sin(t)
@@ -670,6 +681,10 @@ class Lissajous12(_Numerical):
         st, ct = np.sin(t), np.cos(t)
         return (np.stack((a * st, b * s2), -1), np.stack((a * ct, 2.0 * b * c2), -1),
                 np.stack((-a * st, -4.0 * b * s2), -1))
+
+    def _speed(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        a, b = self.a, self.b
+        return np.hypot(a * np.cos(t), 2.0 * b * np.cos(2.0 * t + self.phase))
 
     def _curve_scalar(self, t: float) -> tuple[float, float, float, float, float, float]:
         a, b = self.a, self.b
