@@ -2,7 +2,6 @@
 
 import math
 
-import control as ct
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -80,6 +79,7 @@ def test_eq8_closed_form_equals_design(stated):
 
 
 def test_closed_loop_equals_target_t(stated):
+    import control as ct  # here, not at the top (1 s): an xdist worker that runs none skips it
     c = stated.transfer_function()
     g = PLANT.transfer_function()
     closed = ct.feedback(c * g, 1)
@@ -112,6 +112,7 @@ def test_robustness_peaks_agree_with_a_brute_force_sweep(stated):
     assert figures.Ms.value >= sens.max() - 1e-12
     assert figures.Ms.value - sens.max() < 1e-9
     w = np.linspace(0.5 * figures.Mp.frequency, 2 * figures.Mp.frequency, 400001)
+    import control as ct
     comp = np.abs(ct.feedback(c * g, 1)(1j * w))
     assert figures.Mp.value >= comp.max() - 1e-12
     assert figures.Mp.value - comp.max() < 1e-9

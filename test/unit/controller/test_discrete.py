@@ -2,7 +2,6 @@
 
 import math
 
-import control as ct
 import numpy as np
 import pytest
 from resonant_ctrl.controller import (
@@ -108,6 +107,7 @@ def test_step_response_converges_to_the_continuous_closed_loop(ts, tolerance):
     steps = int(round(1.5 / ts))
     outputs, _ = simulate(controller, lambda k: 1.0, steps, ts)
     t = np.arange(steps) * ts
+    import control as ct  # here, not at the top (1 s): an xdist worker that runs none skips it
     _, expected = ct.step_response(DESIGN.target_transfer_function(), t)
     assert np.max(np.abs(outputs - expected)) < tolerance
 

@@ -1,7 +1,10 @@
 """The URDF of the arm, read by an independent URDF library (yourdfpy), against our FK."""
 
+from __future__ import annotations
+
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 import xml.etree.ElementTree as ElementTree
 
 import numpy as np
@@ -10,7 +13,9 @@ from resonant_ctrl.kinematics import ArmGeometry
 from resonant_ctrl.kinematics.urdf import (
     frame_ids, frame_poses, JOINT_NAMES, robot_description)
 from resonant_ctrl.study.simulation import simulate_config
-import yourdfpy
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 CONFIG = Path(__file__).resolve().parents[3] / 'config' / 'tracking.yaml'
 ARMS = [ArmGeometry(),
@@ -22,6 +27,7 @@ def load(text: str, tmp_path: Path) -> yourdfpy.URDF:
     """Parse URDF text with yourdfpy, validating it."""
     path = tmp_path / 'arm.urdf'
     path.write_text(text, encoding='utf-8')
+    import yourdfpy  # here, not at the top (0.4 s): an xdist worker that runs none skips it
     robot = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
     assert robot.validate(), robot.errors
     return robot
