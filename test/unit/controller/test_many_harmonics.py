@@ -224,41 +224,45 @@ def test_the_cascade_is_the_per_section_discretisation_of_the_exact_controller(d
             roots = mpmath.polyroots([mp(c) for c in p], maxsteps=400, extraprec=500,
                                      asc=True)
             g = mp(p[-1]) / mp(exact.K * exact.q1)
+            # The exact zeros, each resonant section prewarped at its own k ω0.
+            zeros = sorted(roots, key=lambda q: abs(q))
+            pairs = []
+            for q in zeros:
+                if mpmath.im(q) > 0:
+                    pairs.append((-2 * mpmath.re(q), abs(q) ** 2))
+            pairs.sort(key=lambda ab: ab[1])
+            assert len(pairs) == h  # all complex here
+            # What does not depend on ω, once: the prewarping factor of each k ω0, the exact
+            # and the float64 section poles, the float64 coefficients.
+            warp = [mp(k * W0) / mpmath.tan(mp(k * W0) * TS / 2) for k in range(1, h + 1)]
+            # With the pole the float64 a1 puts (1e-13 rad off: tested above), so that the
+            # comparison near the resonances sees the rest of the rounding.
+            sections = [(alpha, beta, mp(k * W0) ** 2, -2 * mpmath.cos(mp(k * W0) * TS),
+                         mp(discrete.marginal[k].a1))
+                        for k, (alpha, beta) in enumerate(pairs, start=1)]
+            coefficients = [(mp(q.b0), mp(q.b1), mp(q.b2), mp(q.a1), mp(q.a2))
+                            for q in discrete.marginal]
+            lag = discrete.lag
+            lag_b0, lag_b1, lag_a1 = mp(lag.b0), mp(lag.b1), mp(lag.a1)
             worst = 0.0
             for omega in w:
                 z = mpmath.exp(mpmath.mpc(0, omega * TS))
-
-                def s_of(wk):
-                    c = mp(wk) / mpmath.tan(mp(wk) * TS / 2)
-                    return c * (z - 1) / (z + 1)
-                s1 = s_of(W0)
-                # The exact zeros, each resonant section prewarped at its own k ω0.
+                below, above = z - 1, z + 1
+                s1 = warp[0] * below / above
                 product = g / s1
-                zeros = sorted(roots, key=lambda q: abs(q))
-                pairs = []
-                for q in zeros:
-                    if mpmath.im(q) > 0:
-                        pairs.append((-2 * mpmath.re(q), abs(q) ** 2))
-                pairs.sort(key=lambda ab: ab[1])
-                assert len(pairs) == h  # all complex here
-                for k, (alpha, beta) in enumerate(pairs, start=1):
-                    s = s_of(k * W0)
-                    product *= (s * s + alpha * s + beta) / (s * s + mp(k * W0) ** 2)
-                    # With the pole the float64 a1 puts (1e-13 rad off: tested above), so
-                    # that the comparison near the resonances sees the rest of the rounding.
-                    a1 = discrete.marginal[k].a1
-                    exact_a1 = -2 * mpmath.cos(mp(k * W0) * TS)
-                    product *= (1 + exact_a1 / z + 1 / z ** 2) / (1 + mp(a1) / z + 1 / z ** 2)
+                for c, (alpha, beta, resonance, exact_a1, a1) in zip(warp, sections):
+                    s = c * below / above
+                    product *= (s * s + alpha * s + beta) / (s * s + resonance)
+                    product *= (1 + exact_a1 / z + 1 / z ** 2) / (1 + a1 / z + 1 / z ** 2)
                 reference = mp(b1) + mp(r) / (s1 + mp(exact.lag_pole)) + product
                 # The float64 sections, evaluated exactly: their coefficients' rounding only.
                 x = 1 / z
-                values = [(mp(q.b0) + x * (mp(q.b1) + x * mp(q.b2)))
-                          / (1 + x * (mp(q.a1) + x * mp(q.a2))) for q in discrete.marginal]
+                values = [(b0 + x * (b1_ + x * b2)) / (1 + x * (a1 + x * a2))
+                          for b0, b1_, b2, a1, a2 in coefficients]
                 got = values[0]
                 for v in values[1:]:
                     got *= v
-                lag = discrete.lag
-                got += (mp(lag.b0) + x * mp(lag.b1)) / (1 + x * mp(lag.a1))
+                got += (lag_b0 + x * lag_b1) / (1 + x * lag_a1)
                 worst = max(worst, float(abs(got - reference) / abs(reference)))
         assert worst < 1e-10, h  # measured 2e-12
     # The parallel branches, even discretised from exactly rounded residues, lose C: at H = 3
