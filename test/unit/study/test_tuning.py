@@ -18,8 +18,15 @@ from resonant_ctrl.study.tuning import best, check_scheduler_address, evaluate, 
 
 
 @pytest.fixture(scope='module')
-def candidates():
-    return sweep(default_config(), factors=(3.0, 10.0), harmonics=(1, 2), loops=2, jobs=1)
+def progress_calls():
+    return []
+
+
+@pytest.fixture(scope='module')
+def candidates(progress_calls):
+    # The factors unsorted and repeated: the sweep sorts and deduplicates them.
+    return sweep(default_config(), factors=(10.0, 3.0, 3.0), harmonics=(1, 2), loops=2, jobs=1,
+                 progress=lambda done, total: progress_calls.append((done, total)))
 
 
 def test_the_sweep_shows_the_trade_off(candidates):
@@ -45,10 +52,12 @@ def test_best_is_the_smallest_feasible_steady_error(candidates):
     assert best([c for c in candidates if not c.feasible]) is None
 
 
-def test_the_paper_tuning_is_reproduced():
+def test_the_paper_tuning_is_reproduced(candidates):
     paper = evaluate(default_config(), 10.0, 1, loops=2)
     assert paper.ms == pytest.approx(1.3602, abs=5e-5)
     assert paper.steady_error_mm < 0.013606  # the paper's Table 1, loops 2 on
+    # Alone it is what the sweep found after and before the other candidates.
+    assert paper == candidates[1]
 
 
 def test_tune_command(capsys):
@@ -92,12 +101,12 @@ def test_a_run_configuration_pickles_as_an_equal_one():
     assert copy.simulator.encoder_counts_per_rev == 4096 and copy.controller.harmonics == 2
 
 
-def test_progress_is_reported_per_candidate_and_the_bar_drawn(candidates, capsys):
-    calls = []
-    again = sweep(default_config(), factors=(10.0, 3.0, 3.0), harmonics=(1, 2), loops=2, jobs=1,
-                  progress=lambda done, total: calls.append((done, total)))
-    assert again == candidates  # the factors sorted and deduplicated, by harmonics then factor
-    assert calls == [(0, 4), (1, 4), (2, 4), (3, 4), (4, 4)]
+def test_progress_is_reported_per_candidate_and_the_bar_drawn(candidates, progress_calls,
+                                                              capsys):
+    # The fixture's factors (10, 3, 3) sorted and deduplicated, by harmonics then factor.
+    assert [(c.harmonics, c.lambda_factor) for c in candidates] == [
+        (1, 3.0), (1, 10.0), (2, 3.0), (2, 10.0)]
+    assert progress_calls == [(0, 4), (1, 4), (2, 4), (3, 4), (4, 4)]
     assert main(['tune', '--factors', '3', '10', '--harmonics', '1', '--loops', '2',
                  '--jobs', '1', '--progress']) == 0
     captured = capsys.readouterr()
