@@ -197,7 +197,10 @@ def test_entry_times(case):
         return np.mean(np.sum((sample_motion(new, tau + u).position - p_old) ** 2, axis=1))
 
     best = blend_entry_time(old, new, t_s, duration)
-    coarse = min(cost(tau) for tau in np.linspace(0.0, new.period, 1001))
+    # cost(tau) on a grid of 1001 entry times, all sampled at once.
+    taus = np.linspace(0.0, new.period, 1001)
+    grid = sample_motion(new, taus[:, None] + u).position
+    coarse = np.mean(np.sum((grid - p_old) ** 2, axis=2), axis=1).min()
     assert cost(best) <= coarse * (1 + 1e-6) + 1e-12
     assert cost(best) <= cost(nearest) * (1 + 1e-6) + 1e-12
     assert SwitchedTrajectory(old, new, t_s, entry='nearest').entry_time == nearest
