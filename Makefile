@@ -41,11 +41,11 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
-# The ROS-free tier only (no rclpy, no process): about 25 s on 2 cores (15 s CPU).
-# Two pytest-xdist workers (safe here: no process, no ROS), each test file on one of them (its
-# module fixtures computed once), one BLAS thread each (OpenBLAS's
-# own threads on busy cores make a 3000 x 81 lstsq take 0.8 s instead of 10 ms), and the
-# bytecode, test modules' rewritten asserts included, cached in the venv (not in the tree).
+# The ROS-free tier only (no rclpy, no process): about 25 s on 2 cores (40 s CPU). Two
+# pytest-xdist workers (safe here: no process, no ROS), each test file on one of them (its
+# module fixtures computed once); one BLAS thread each (OpenBLAS's own threads on busy cores
+# make a 3000 x 81 lstsq take 0.8 s instead of 10 ms); the bytecode, the test modules'
+# rewritten asserts included, cached in the venv (not in the tree).
 test-fast: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(abspath $(VENV))/pycache \
 		$(PY) -m pytest -q -n 2 --dist loadfile test/unit
