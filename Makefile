@@ -37,9 +37,13 @@ demo: $(STAMP)
 	rm -rf $(DEMO_BAG) $(DEMO_BAG)_report $(DEMO_BAG)_frames
 	$(VENV)/bin/resonant-ctrl run --mode lockstep --loops 5 --bag $(DEMO_BAG)
 
+# The bytecode of the package and of the test modules, cached in the venv (not in the tree):
+# the hundreds of node processes the graph tests start each compile the package otherwise.
+CACHED_BYTECODE := PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(abspath $(VENV))/pycache
+
 # Every tier: test/unit, test/ros, test/graph (with the benchmarks' smoke run), test/lint.
 test: $(STAMP)
-	$(PY) -m pytest -q test
+	$(CACHED_BYTECODE) $(PY) -m pytest -q test
 
 # The ROS-free tier only (no rclpy, no process): about 25 s on 2 cores (40 s CPU). Two
 # pytest-xdist workers (safe here: no process, no ROS), each test file on one of them (its
@@ -47,8 +51,7 @@ test: $(STAMP)
 # make a 3000 x 81 lstsq take 0.8 s instead of 10 ms); the bytecode, the test modules'
 # rewritten asserts included, cached in the venv (not in the tree).
 test-fast: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(abspath $(VENV))/pycache \
-		$(PY) -m pytest -q -n 2 --dist loadfile test/unit
+	OPENBLAS_NUM_THREADS=1 $(CACHED_BYTECODE) $(PY) -m pytest -q -n 2 --dist loadfile test/unit
 
 lint: $(STAMP)
 	$(PY) -m pytest -q test/lint/test_flake8.py test/lint/test_pep257.py
