@@ -52,7 +52,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 import math
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -1055,10 +1055,13 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
         raise ValueError(f'jobs must be an integer >= 1 (1 = one after the other, in this '
                          f'process), got {jobs!r}')
     variants = (False, True) if coupling else (None,)
-    tasks = [(time, u[:, j], q[:, j], gear_ratios[j], names[j], frictions[j], loads[j],
-              res[j], confidence,
-              None if extended is None else chain_regressors(q, ts, j, extended=extended),
-              shape_window) for j in range(count) for extended in variants]
+    tasks = [{'time': time, 'voltage': u[:, j], 'position': q[:, j],
+              'gear_ratio': gear_ratios[j], 'joint': names[j], 'friction': frictions[j],
+              'load': loads[j], 'resolution': res[j], 'confidence': confidence,
+              'shape_window': shape_window,
+              'coupling': None if extended is None else chain_regressors(
+                  q, ts, j, extended=extended)}
+             for j in range(count) for extended in variants]
     fits = _run_fits(tasks, jobs)
     results = []
     for j in range(count):
@@ -1075,13 +1078,12 @@ def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,
     return tuple(results)
 
 
-def _fit_task(task: tuple) -> JointIdentification:
-    """One joint's fit: :func:`identify_joint` of the arguments ``task`` holds, in order."""
-    *arguments, coupling, shape_window = task
-    return identify_joint(*arguments, coupling=coupling, shape_window=shape_window)
+def _fit_task(task: Mapping[str, Any]) -> JointIdentification:
+    """One joint's fit: :func:`identify_joint` of the arguments ``task`` names."""
+    return identify_joint(**task)
 
 
-def _run_fits(tasks: Sequence[tuple], jobs: int) -> list[JointIdentification]:
+def _run_fits(tasks: Sequence[Mapping[str, Any]], jobs: int) -> list[JointIdentification]:
     """Run :func:`_fit_task` over ``tasks`` on ``jobs`` worker processes; results in order."""
     workers = min(jobs, len(tasks))
     if workers <= 1:

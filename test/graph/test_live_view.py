@@ -120,11 +120,12 @@ def test_a_foxglove_client_sees_the_arm_live_and_retunes_it():
             radius = values[NS + '/trajectory.path.circle.radius']
 
             def drawn_radii():
-                for _, markers in reversed(client.decoded(NS + '/markers')):
-                    reference = [m for m in markers.markers if m.ns == 'reference'][0]
-                    points = np.array([[p.x, p.y, p.z] for p in reference.points])
-                    return np.linalg.norm(points - center, axis=1)
-                return np.array([0.0])
+                markers = client.latest(NS + '/markers')
+                if markers is None:
+                    return np.array([0.0])
+                reference = [m for m in markers.markers if m.ns == 'reference'][0]
+                points = np.array([[p.x, p.y, p.z] for p in reference.points])
+                return np.linalg.norm(points - center, axis=1)
 
             client.wait_for(lambda: np.ptp(drawn_radii()) < 1e-9, 120, 'circle markers')
             assert drawn_radii() == pytest.approx(radius, abs=1e-9)

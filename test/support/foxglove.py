@@ -14,6 +14,8 @@ from websockets.sync.client import connect
 SUBPROTOCOL = 'foxglove.sdk.v1'
 TYPESTORE = get_typestore(Stores.ROS2_KILTED)
 _MESSAGE_DATA, _TIME = 0x01, 0x02
+#: The most frames taken between two checks of a condition.
+_DRAIN = 10_000
 
 
 class FoxgloveClient:
@@ -39,11 +41,12 @@ class FoxgloveClient:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def _receive(self, timeout: float) -> None:
+    def _receive(self, timeout: float) -> bool:
+        """Take one frame (waiting ``timeout`` s at most); return whether there was one."""
         try:
             frame = self.ws.recv(timeout=timeout)
         except TimeoutError:
-            return
+            return False
         if isinstance(frame, bytes):
             if frame[0] == _MESSAGE_DATA:
                 subscription, log_ns = struct.unpack_from('<IQ', frame, 1)
@@ -51,7 +54,7 @@ class FoxgloveClient:
                 self.messages.setdefault(topic, []).append((log_ns, frame[13:]))
             elif frame[0] == _TIME:
                 self.times.append(struct.unpack_from('<Q', frame, 1)[0])
-            return
+            return True
         message = json.loads(frame)
         op = message.get('op')
         if op == 'serverInfo':
@@ -63,6 +66,7 @@ class FoxgloveClient:
             self.statuses.append(message)
         elif op == 'parameterValues':
             self.answers[message.get('id', '')] = message['parameters']
+        return True
 
     def wait_for(self, condition: Callable[[], bool], timeout: float, what: str) -> None:
         """Receive until ``condition()`` holds; fail naming ``what`` after ``timeout`` s."""
@@ -73,7 +77,13 @@ class FoxgloveClient:
                                      f'{sorted(self.channels)}, messages '
                                      f'{ {t: len(m) for t, m in self.messages.items()} }, '
                                      f'statuses {self.statuses}')
-            self._receive(0.2)
+            # Everything that has come before the condition is asked again: the full-rate
+            # topics bring over a thousand frames a second, and a client that takes one per
+            # check falls behind, fills the connection's queue, stops reading, misses the
+            # server's pong and is closed (keepalive ping timeout).
+            taken = 0
+            while self._receive(0.2 if taken == 0 else 0.0) and taken < _DRAIN:
+                taken += 1
 
     def subscribe(self, topics: list[str]) -> None:
         """Subscribe to ``topics`` (advertised already)."""
@@ -83,6 +93,13 @@ class FoxgloveClient:
             self._subscriptions[ident] = topic
             subscriptions.append({'id': ident, 'channelId': self.channels[topic]['id']})
         self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subscriptions}))
+
+    def latest(self, topic: str) -> Any:
+        """Return the last message of ``topic`` decoded, or None before the first."""
+        messages = self.messages.get(topic)
+        if not messages:
+            return None
+        return TYPESTORE.deserialize_cdr(messages[-1][1], self.channels[topic]['schemaName'])
 
     def decoded(self, topic: str) -> list[tuple[int, Any]]:
         """Return the messages of ``topic`` decoded with its advertised schema name."""
