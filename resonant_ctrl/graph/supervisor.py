@@ -338,13 +338,18 @@ class Supervisor:
             self.failures += [f'{n}: no lifecycle services (~/change_state) after '
                               f'{SERVICE_TIMEOUT:g} s' for n in missing]
             return False
-        for name, transition in bring_up_steps(managed):
+        steps = bring_up_steps(managed)
+        for number, (name, transition) in enumerate(steps, start=1):
             ok = lifecycle.change_state(name, transition)
-            self._drain(0.0)
             if not ok:
+                self._drain(0.0)
                 if alive():
                     self.failures.append(f'{name}: {transition} failed (see its ERROR line)')
                 return not alive()
+            if number < len(steps):
+                self._drain(0.0)
+        # Before the lines that came meanwhile: the simulator, active last, may already have
+        # said it publishes its first step, and that follows from this.
         self._print(f'[run] lifecycle: {", ".join(managed)} active '
                     f'({time.monotonic() - started:.1f} s after the start)')
         return True

@@ -205,7 +205,9 @@ def test_the_run_brings_the_graph_up_and_sees_a_transition_made_beside_it():
     try:
         lines = wait_for_line(run, '[run] lifecycle: controller, ik, trajectory, motor_sim '
                               'active', timeout=120)
-        # Configured and activated before the simulator published its first step.
+        # Configured and activated before the simulator published its first step: the run
+        # says so as soon as the last activation (the simulator's) returned, before the lines
+        # that came meanwhile; a simulator that stepped earlier would have said so before it.
         assert not any('graph ready' in line for line in lines)
         lines += wait_for_line(run, 'real-time factor', timeout=60)
         tool = subprocess.run([sys.executable, '-c', with_calls(BESIDE_A_RUN)],
