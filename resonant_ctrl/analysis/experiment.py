@@ -140,9 +140,8 @@ def read_record(bag: str | os.PathLike[str],
     positions = _on_grid(grid, states.stamp_ns,
                          states.values['position'][:, _columns(states.names, names,
                                                                states_topic)])
-    voltages = _on_grid(grid, commands.stamp_ns,
-                        commands.values['effort'][:, _columns(commands.names, names,
-                                                              commands_topic)])
+    efforts = commands.values['effort'][:, _columns(commands.names, names, commands_topic)]
+    voltages = _on_grid(grid, commands.stamp_ns, efforts)
     # A state the recording lacks (a sample the simulator or driver skipped, or one the
     # recorder lost) is bridged by interpolation; a command it lacks was not sent, and the
     # amplifier held the last one (a non-finite value counts as missing). A longer gap breaks
@@ -171,8 +170,6 @@ def read_record(bag: str | os.PathLike[str],
         resolutions = tuple(_resolution(positions[present, j]) for j in range(len(JOINTS)))
         for j in range(len(JOINTS)):
             positions[:, j] = np.interp(np.arange(len(positions)), present, positions[present, j])
-    for k in np.flatnonzero(~has_command[kept]):
-        voltages[k] = voltages[k - 1]
     mode = config.mode if config is not None else 'unknown'
     delay_ns = 0
     if mode == 'realtime':
@@ -180,10 +177,12 @@ def read_record(bag: str | os.PathLike[str],
         # sample's voltage is the mean of what was applied over it. The controller's send time
         # (the bag's publish time) stands for the arrival: the transport adds tens of µs, the
         # recorder's own receive time is later by up to milliseconds.
-        columns = _columns(commands.names, names, commands_topic)
         voltages = applied_voltages(grid[kept], step, commands.stamp_ns, commands.publish_ns,
-                                    commands.values['effort'][:, columns])
+                                    efforts)
         delay_ns = int(np.median(np.maximum(commands.publish_ns - commands.stamp_ns, 0)))
+    else:
+        for k in np.flatnonzero(~has_command[kept]):
+            voltages[k] = voltages[k - 1]
     return ExperimentRecord(
         time=(grid[kept] - grid[start]) * 1e-9, voltages=voltages, positions=positions,
         joint_names=tuple(names), gear_ratios=tuple(gear_ratios),

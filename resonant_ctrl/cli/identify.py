@@ -127,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({
             'bag': str(args.bag), 'mode': record.mode, 'samples': len(record.time),
             'skipped': record.skipped, 'bridged': record.bridged, 'held': record.held,
+            'command_delay_s': record.delay_s,
             'joint_names': list(record.joint_names),
             'joints': {joint: {
                 'estimates': {name: {'value': e.value, 'low': e.low, 'high': e.high,
@@ -141,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
                  if record.skipped else '')
               + (f'; {record.bridged} missing states interpolated' if record.bridged else '')
               + (f'; {record.held} missing commands held' if record.held else '')
+              + (f'; commands applied from their send time, median {record.delay_s * 1e6:.0f}'
+                 ' µs after their state' if record.mode == 'realtime' else '')
               + f', joints {", ".join(record.joint_names)}')
         for joint, result in zip(JOINTS, results):
             print(result.summary())

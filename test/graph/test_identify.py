@@ -53,6 +53,7 @@ def test_an_experiment_run_identifies_the_motors_through_the_encoder(tmp_path):
     written = tmp_path / 'identified.yaml'
     found = json.loads(resonant_ctrl('identify', bag, '--json', '--write', written).stdout)
     assert found['mode'] == 'lockstep' and found['samples'] > 9000
+    assert found['command_delay_s'] == 0.0  # lockstep: each command from its state's instant
     for joint, data in found['joints'].items():
         for name, truth in TRUTH.items():
             estimate = data['estimates'][name]
@@ -131,6 +132,7 @@ def test_a_realtime_experiment_run_identifies_the_motors(tmp_path):
         return
     found = json.loads(resonant_ctrl('identify', bag, '--json').stdout)
     assert found['mode'] == 'realtime' and found['samples'] > 4000, found['samples']
+    assert 0.0 < found['command_delay_s'] < 1.0  # sent after its state, and not stale
     # Measured on 2 loaded cores: K within 0.02 %, T 1.1 % long (the ~60 µs from the
     # controller's send to the simulator's receipt, which the record does not hold, is seen
     # as lag: the loop's own).
