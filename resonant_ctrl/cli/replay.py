@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+import signal
 import sys
 import time
 from typing import Any
@@ -115,6 +116,16 @@ def _configure(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(handler=run)
 
 
+class _Interrupt:
+    """Set by SIGINT or SIGTERM: the replay stops at its next message and shuts down."""
+
+    requested = False
+
+    @classmethod
+    def handle(cls, signum: int, frame: Any) -> None:
+        cls.requested = True
+
+
 def _error(text: str) -> int:
     print(f'resonant-ctrl replay: error: {text}', file=sys.stderr)
     return 2
@@ -128,6 +139,8 @@ class _Player:
         from resonant_ctrl.nodes.common import rclpy_qos
         from resonant_ctrl.nodes.common import message_class
 
+        from rclpy.signals import SignalHandlerOptions
+
         self.rclpy = rclpy
         classes = {}
         for name, info in topics.items():
@@ -135,7 +148,8 @@ class _Player:
                 classes[name] = message_class(info.type_name)
             except ValueError as err:
                 raise LookupError(f'cannot replay {name}: {err}') from None
-        rclpy.init(args=[])
+        # Not rclpy's handlers: they invalidate the context from the signal, under a publish.
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('replay', start_parameter_services=False)
         self.publishers = {}
         for name, info in topics.items():
@@ -149,7 +163,7 @@ class _Player:
                                                               rclpy_qos(CLOCK_QOS))
 
     def ok(self) -> bool:
-        return self.rclpy.ok()
+        return not _Interrupt.requested and self.rclpy.ok()
 
     def wait_for_subscribers(self, count: int, timeout: float) -> list[str]:
         """Wait until every publisher has ``count`` subscribers; return the topics short."""
@@ -241,6 +255,9 @@ def run(args: argparse.Namespace) -> int:
         installed / subscribers missing, 1 other errors.
 
     """
+    _Interrupt.requested = False
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _Interrupt.handle)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         try:
@@ -333,7 +350,6 @@ def _start_live_view(reader: BagReader, port: int) -> Any:
 
 
 def _stop_live_view(process: Any) -> None:
-    import signal
     import subprocess
     process.send_signal(signal.SIGINT)
     try:
@@ -374,8 +390,6 @@ def _replay(reader: BagReader, names: list[str], args: argparse.Namespace) -> in
             total += count
             if interrupted or not args.loop or count == 0:
                 break
-    except KeyboardInterrupt:
-        pass
     except BagReadError as err:
         print(f'resonant-ctrl replay: error: {err}', file=sys.stderr)
         return 1
