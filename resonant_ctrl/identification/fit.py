@@ -83,6 +83,8 @@ SOFT_SUBSTEPS = 4
 
 #: The extended coupling inputs are kept when they lower a joint's residual by this fraction.
 EXTENDED_GAIN = 0.1
+#: Residual evaluations the output-error fit may take.
+MAX_EVALUATIONS = 200
 
 #: Units of the identified quantities.
 UNITS = {'K': 'rad/(V s)', 'T': 's', 'friction_voltage': 'V', 'load_offset': 'V',
@@ -686,16 +688,18 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
         speed = float(np.sqrt(np.mean(np.diff(q) ** 2))) / ts
         initial['friction_lead'] = 5.0 * ts
         initial['friction_velocity'] = max(1e-3 * speed, 1e-9)
-    result = _output_error(u, theta, ratio, ts, initial, fitted, signs, rows)
-    x, scales, jac, residual = result
-    optimum: dict[str, float] = dict(zip(fitted + ['theta0', 'omega0'],
-                                         (x * scales).tolist()))
-    dof = n - x.size
+    solved, jp, expand, residual, converged = _output_error(u, theta, ratio, ts, initial,
+                                                            fitted, signs, rows)
+    if not converged:
+        notes.append(f'output-error fit: stopped after {MAX_EVALUATIONS} evaluations, its cost '
+                     'still falling (a long, flat valley): the estimates are its last point')
+    optimum: dict[str, float] = dict(zip(fitted + ['theta0', 'omega0'], solved.tolist()))
+    dof = n - jp.shape[1]
     s2 = float(residual @ residual) / max(dof, 1)
     from scipy.stats import t as student_t
     quantile = float(student_t.ppf(0.5 * (1.0 + confidence), max(dof, 1)))
-    # Covariance of the physical parameters from the column-normalised Jacobian (conditioning).
-    jp = jac / scales
+    # Covariance of the parameters fitted from the column-normalised Jacobian (conditioning),
+    # then of the physical ones.
     norms = np.linalg.norm(jp, axis=0)
     norms[norms == 0.0] = 1.0
     singular = np.linalg.svd(jp / norms, compute_uv=False)
@@ -715,7 +719,7 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
             covariance = covariance * np.outer(scale, scale)
         else:  # an exact fit (no residual): the rounding alone
             covariance = covariance + grid
-    covariance = covariance / np.outer(norms, norms)
+    covariance = expand @ (covariance / np.outer(norms, norms)) @ expand.T
     notes.append(f'covariance: residual correlated over {lags} samples (Newey-West sandwich '
                  'with Bartlett weights; s^2 (J^T J)^-1 for a white residual)')
     estimates: dict[str, Estimate] = {}
@@ -914,32 +918,54 @@ def _output_error(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: flo
                   initial: Mapping[str, float], fitted: Sequence[str],
                   signs: NDArray[np.float64], coupling: NDArray[np.float64],
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                             NDArray[np.float64]]:
+                             NDArray[np.float64], bool]:
     """
-    Refine by output error; return the scaled optimum, the scales, Jacobian, residual.
+    Refine by output error; return the optimum, Jacobian, its expansion, residual, converged.
 
     ``coupling`` holds one row per ``coupling.*`` name of ``fitted`` (in that order): inputs
-    whose fitted multiples are subtracted from the voltage.
+    whose fitted multiples are subtracted from the voltage. They are fitted as coefficients
+    on an orthonormal basis of their span: the inputs of an arm are nearly collinear, and on
+    their own the optimiser's path, and its answer, would hang on rounding. The optimum is
+    in physical units, in the order of ``fitted`` then ``theta0``, ``omega0``; the Jacobian
+    is that of the residual with respect to the parameters fitted (physical units, the basis
+    coefficients in place of the coupling ones); ``expand`` maps those to the optimum's.
+    ``converged`` is false when :data:`MAX_EVALUATIONS` ran out first.
     """
     omega0 = (theta[min(2, theta.size - 1)] - theta[0]) / (2.0 * ts)
     voltage_scale = max(0.01 * float(np.max(np.abs(u))), 1e-6)
+    first = len(fitted) - coupling.shape[0]
+    # The coupling inputs are nearly collinear: fit their span in an orthonormal basis
+    # (coefficients b on the rows of ``basis``), so that the optimiser's path, and so its
+    # answer, does not hang on rounding; then map back to one coefficient per input.
+    spreads = np.std(coupling, axis=1) if coupling.shape[0] else np.zeros(0)
+    spreads[spreads == 0.0] = 1.0
+    if coupling.shape[0]:
+        left, singular, basis = np.linalg.svd(coupling / spreads[:, None], full_matrices=False)
+        kept = singular > singular[0] * 1e-10
+        left, singular, basis = left[:, kept], singular[kept], basis[kept]
+        # correction = c @ coupling = b @ basis with b = (c * spreads) @ left * singular
+        to_b = (left * singular) * spreads[:, None]
+        to_c = np.linalg.pinv(to_b)
+    else:
+        basis = np.zeros((0, theta.size))
+        to_b = to_c = np.zeros((0, 0))
     start, scales = [], []
-    rows = iter(coupling)
-    for name in fitted:
+    for name in fitted[:first]:
         value = float(initial.get(name, 0.0))
         start.append(value)
         if name in ('K', 'T', 'friction_lead', 'friction_velocity'):
             scales.append(abs(value))
-        elif name.startswith(COUPLING_PREFIX):
-            spread = float(np.std(next(rows)))
-            scales.append(voltage_scale / spread if spread > 0.0 else 1.0)
         else:
             scales.append(max(abs(value), voltage_scale))
+    c_start = np.array([float(initial.get(name, 0.0)) for name in fitted[first:]])
+    start += list(c_start @ to_b) if coupling.shape[0] else []
+    scales += [voltage_scale * math.sqrt(theta.size)] * basis.shape[0]
     count_angle = float(np.min(np.abs(np.diff(theta))[np.abs(np.diff(theta)) > 0.0]))
     start += [float(theta[0]), float(omega0)]
     scales += [max(count_angle, 1e-6), max(abs(omega0), 1.0)]
     scale = np.array(scales)
-    positions = {name: index for index, name in enumerate(fitted)}
+    positions = {name: index for index, name in enumerate(fitted[:first])}
+    last = first + basis.shape[0]
 
     def unpack(x: NDArray[np.float64]) -> tuple[float, ...]:
         p = x * scale
@@ -949,16 +975,13 @@ def _output_error(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: flo
         return float(p[0]), float(p[1]), vc, load[0], load[1], load[2], float(p[-2]), \
             float(p[-1])
 
-    first = len(fitted) - coupling.shape[0]
-
     soft = 'friction_lead' in positions
 
     def residual(x: NDArray[np.float64]) -> NDArray[np.float64]:
         gain, time_constant, vc, g0, gc, gs, theta0, omega_start = unpack(x)
         if not time_constant > 0.0:
             return np.full(theta.size, 1e6)
-        driven = u - (x[first:len(fitted)] * scale[first:len(fitted)]) @ coupling \
-            if coupling.shape[0] else u
+        driven = u - (x[first:last] * scale[first:last]) @ basis if basis.shape[0] else u
         if soft:
             lead = float(x[positions['friction_lead']] * scale[positions['friction_lead']])
             width = float(x[positions['friction_velocity']]
@@ -981,9 +1004,18 @@ def _output_error(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: flo
         lower[positions['friction_velocity']] = 1e-6
     from scipy.optimize import least_squares
     solution = least_squares(residual, x0, bounds=(lower, np.inf), method='trf',
-                             x_scale='jac', xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
-    return (np.asarray(solution.x, dtype=float), scale, np.asarray(solution.jac, dtype=float),
-            np.asarray(solution.fun, dtype=float))
+                             x_scale='jac', xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                             max_nfev=MAX_EVALUATIONS)
+    x = np.asarray(solution.x, dtype=float)
+    # Back to one coefficient per coupling input: the minimum-norm one where inputs are
+    # collinear (their span is what the record determines).
+    expand = np.zeros((len(fitted) + 2, x.size))
+    expand[:first, :first] = np.eye(first)
+    expand[first:len(fitted), first:last] = to_c.T
+    expand[len(fitted):, last:] = np.eye(2)
+    jac = np.asarray(solution.jac, dtype=float) / scale
+    return (expand @ (x * scale), jac, expand, np.asarray(solution.fun, dtype=float),
+            solution.status > 0)
 
 
 def identify_joints(time: ArrayLike, voltages: ArrayLike, positions: ArrayLike,

@@ -74,6 +74,8 @@ def test_an_experiment_run_identifies_the_motors_through_the_encoder(tmp_path):
 MUJOCO_EXPERIMENT = ('-p', 'motor_sim:dynamics:=mujoco',
                      '-p', 'motor_sim:encoder_counts_per_rev:=65536',
                      '-p', 'controller:experiment.amplitude:=[0.25,0.25,0.25]')
+#: The load terms of ``--load gravity``.
+LOADS = {'load_offset', 'load_cos', 'load_sin'}
 #: The issue's target for the tuned design from identified values: 10x below the paper.
 CHAIN_TARGET_MM = 1.36e-3
 
@@ -98,7 +100,12 @@ def test_the_chain_on_the_rigid_arm_identifies_tunes_and_tracks_as_simulated(tmp
         assert estimates['K']['value'] == pytest.approx(TRUTH['K'], rel=0.01), joint
         assert estimates['friction_voltage']['value'] == pytest.approx(truth, rel=0.05), joint
         assert estimates['friction_lead']['value'] == pytest.approx(lead, rel=0.05), joint
-        assert data['not_identified'].keys() <= {'load_sin'}, (joint, data['not_identified'])
+        # Every quantity of the drive is identified. Of the arm's loads (gravity seen through
+        # the joint's own angle, nearly collinear with the coupling inputs) the record need
+        # not determine each; they must then be named, not guessed.
+        assert data['not_identified'].keys() <= LOADS, (joint, data['not_identified'])
+        assert {'K', 'T', 'friction_voltage', 'friction_lead', 'friction_velocity'} <= \
+            estimates.keys(), joint
         # The design's robustness against the model off by the identified uncertainty.
         design = data['design']
         assert 1.0 < design['Ms'] <= design['Ms_worst'] < 2.0, (joint, design)

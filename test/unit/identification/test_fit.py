@@ -286,3 +286,49 @@ def test_fits_on_worker_processes_equal_the_fits_in_this_process(recorder):
     for jobs in (0, 1.5, True):
         with pytest.raises(ValueError, match='jobs must be an integer >= 1'):
             identify_joints(t, u, q, PAPER_GEAR_RATIOS, friction='none', jobs=jobs)
+
+
+class _Given:
+    """An excitation of given samples (the voltage that actually drives the motor)."""
+
+    def __init__(self, t, voltage):
+        self.t, self.voltage = t, voltage
+
+    def sample(self, ts, tail=0.0):
+        return self.t, self.voltage[:, None]
+
+
+def test_the_coupling_inputs_give_one_optimum_in_any_order(recorder):
+    # The arm's coupling inputs (chain_regressors, extended) of a motion where the three
+    # joints move alike are nearly or exactly collinear. The fit must find one optimum
+    # whatever their order: otherwise rounding decides the answer (the MuJoCo arm's record
+    # gave load terms 35 % apart with 1 and 2 OpenBLAS threads). Measured: the orders agree
+    # to 5e-5 of the interval half-widths (7e-3 to 2.5e-2 before the orthonormal basis).
+    t, _, q = paper_records(recorder, chirp(2.0, f0=0.3, f1=10.0, duration=3.0))
+    j, ratio, friction = 1, PAPER_GEAR_RATIOS[1], FRICTION[0]
+    inputs = chain_regressors(q, 1e-3, j, extended=True)
+    rng = np.random.default_rng(1)
+    truth = {name: 0.05 * rng.normal() / (np.std(row) + 1e-12) for name, row in inputs.items()}
+    _, v = steps(2.0, hold=0.05, rest=0.05, duration=3.0).sample(1e-3, tail=0.2)
+    n = min(t.size, v.shape[0])
+    t, u = t[:n], v[:n, 0]
+    inputs = {name: np.asarray(row)[:n] for name, row in inputs.items()}
+    driving = u - sum(truth[name] * row for name, row in inputs.items())
+    motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
+    t, _, q = recorder(_Given(t, driving), motor, friction_voltage=friction, substeps=10)
+    names = list(inputs)
+    results = [identify_joint(t, u, q, ratio, resolution=resolution(ratio), load='gravity',
+                              coupling={name: inputs[name] for name in order})
+               for order in (names, names[::-1])]
+    first, other = results
+    assert first.value('K') == pytest.approx(K, rel=1e-3)
+    assert first.value('T') == pytest.approx(T, rel=1e-3)
+    assert first.value('friction_voltage') == pytest.approx(friction, rel=1e-3)
+    # The span of the inputs is what the record determines: the correction, not each term.
+    correction = sum(first.value('coupling.' + name) * row for name, row in inputs.items())
+    expected = sum(truth[name] * row for name, row in inputs.items())
+    assert np.max(np.abs(correction - expected)) < 0.01 * np.max(np.abs(expected))
+    assert first.not_identified.keys() == other.not_identified.keys()
+    for name, estimate in first.estimates.items():
+        half = estimate.high - estimate.value
+        assert abs(other.value(name) - estimate.value) < 1e-3 * half, name
