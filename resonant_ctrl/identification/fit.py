@@ -694,6 +694,15 @@ def identify_joint(time: ArrayLike, voltage: ArrayLike, position: ArrayLike,
         notes.append(f'output-error fit: stopped after {MAX_EVALUATIONS} evaluations, its cost '
                      'still falling (a long, flat valley): the estimates are its last point')
     optimum: dict[str, float] = dict(zip(fitted + ['theta0', 'omega0'], solved.tolist()))
+    # The initial angle and speed are nuisance parameters: one the record does not depend on
+    # (the joint sticks at the first sample, and the speed it started with is lost) is left
+    # out of the covariance instead of making every parameter's information matrix singular.
+    labels = {jp.shape[1] - 2: 'angle', jp.shape[1] - 1: 'speed'}
+    unseen = [column for column in labels if not np.any(jp[:, column])]
+    if unseen:
+        notes.append(f'the record does not depend on the initial '
+                     f'{" and ".join(labels[c] for c in unseen)}: left out of the covariance')
+        jp, expand = np.delete(jp, unseen, axis=1), np.delete(expand, unseen, axis=1)
     dof = n - jp.shape[1]
     s2 = float(residual @ residual) / max(dof, 1)
     from scipy.stats import t as student_t

@@ -332,3 +332,22 @@ def test_the_coupling_inputs_give_one_optimum_in_any_order(recorder):
     for name, estimate in first.estimates.items():
         half = estimate.high - estimate.value
         assert abs(other.value(name) - estimate.value) < 1e-3 * half, name
+
+
+def test_a_record_that_starts_stuck_is_identified(recorder):
+    # The joint rests against its friction over the first samples: the speed it started
+    # with leaves no trace in the record. That nuisance parameter is left out; it once made
+    # the information matrix singular and every quantity "not identified" (a realtime
+    # record whose longest stretch began at rest).
+    ratio, friction = PAPER_GEAR_RATIOS[0], FRICTION[0]
+    t, v = steps(2.0, hold=0.05, rest=0.05, duration=2.0).sample(1e-3, tail=0.2)
+    voltage = np.concatenate((np.full(50, 1e-3), v[:, 0]))  # below the friction: at rest
+    t = np.arange(voltage.size) * 1e-3
+    motor = MotorModel(MotorPlant(gear_ratio=ratio), encoder_counts_per_rev=COUNTS)
+    motor.reset(1.18 * ratio, 0.0)  # that record's angle: a small speed is below its rounding
+    t, u, q = recorder(_Given(t, voltage), motor, friction_voltage=friction, substeps=10)
+    result = identify_joint(t, u, q, ratio, resolution=resolution(ratio))
+    assert result.not_identified == {}
+    assert result.value('K') == pytest.approx(K, rel=0.01)
+    assert result.value('T') == pytest.approx(T, rel=0.01)
+    assert any('does not depend on the initial speed' in note for note in result.notes)
