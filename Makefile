@@ -41,9 +41,17 @@ demo: $(STAMP)
 # the hundreds of node processes the graph tests start each compile the package otherwise.
 CACHED_BYTECODE := PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(abspath $(VENV))/pycache
 
-# Every tier: test/unit, test/ros, test/graph (with the benchmarks' smoke run), test/lint.
+# Every tier, in two runs. First the benchmarks' smoke run (its own ROS domain, figures not
+# judged) on one pytest-xdist worker while the other takes the ROS-free tier, the linters and
+# test/ros (one node or tool each, ROS domains leased per test); then the whole graphs of
+# test/graph one at a time (real-time ones among them, each with the CPUs to itself). One BLAS
+# thread per process: OpenBLAS's own threads on 2 busy cores cost more than they give
+# (identify's fits, tune's designs).
+SMOKE := test/graph/test_bench_smoke.py
 test: $(STAMP)
-	$(CACHED_BYTECODE) $(PY) -m pytest -q test
+	OPENBLAS_NUM_THREADS=1 $(CACHED_BYTECODE) $(PY) -m pytest -q -n 2 --dist loadfile \
+		$(SMOKE) test/unit test/lint test/ros
+	OPENBLAS_NUM_THREADS=1 $(CACHED_BYTECODE) $(PY) -m pytest -q test/graph --ignore $(SMOKE)
 
 # The ROS-free tier only (no rclpy, no process): about 25 s on 2 cores (40 s CPU). Two
 # pytest-xdist workers (safe here: no process, no ROS), each test file on one of them (its
