@@ -4,9 +4,10 @@ Look at a realtime stall from outside the graph (docs/performance.md, issue 18).
 Two diagnostics used by hand beside ``bench/introspection.py --keep DIR`` (as root):
 
 ``holes SECONDS``
-    A SCHED_FIFO 99 thread on a 1 ms grid prints every wake-up later than 5 ms: whether the
-    kernel itself held the top priority off the CPU (the fair server of Linux 6.12+ does, for
-    about 55 ms a second, on a CPU where FIFO threads starve normal ones).
+    A SCHED_FIFO 99 thread pinned to each CPU on a 1 ms grid counts the wake-ups later than
+    5 ms, and ``/proc/stat``'s steal beside them: whether the kernel (the fair server of Linux
+    6.12+, about 55 ms a second on a CPU where FIFO threads starve normal ones) or the
+    hypervisor held the top priority off the CPU.
 ``stacks DIR SECONDS``
     Follows ``DIR/*.log`` (introspection's run logs, written as they come); at each stale-input
     line it writes the native stacks of every thread of the controller, ik and motor_sim
@@ -40,19 +41,65 @@ FULL_SAMPLES = 3
 
 
 def holes(seconds: float) -> int:
-    """Sleep to a 1 ms grid at SCHED_FIFO 99; print the late wake-ups."""
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(99))
-    late: list[tuple[float, float]] = []
-    start = deadline = time.monotonic()
-    while deadline - start < seconds:
-        deadline += 0.001
-        time.sleep(max(0.0, deadline - time.monotonic()))
-        lag = time.monotonic() - deadline
-        if lag > LATE_S:  # one hole, one entry: the grid starts again from here
-            late.append((round(deadline - start, 3), round(lag * 1e3, 1)))
-            deadline = time.monotonic()
-    print(f'{seconds:g} s on a 1 ms grid: {len(late)} wake-ups later than {LATE_S * 1e3:g} ms, '
-          f'longest {max((ms for _, ms in late), default=0.0)} ms: {late[:20]}')
+    """
+    Sleep to a 1 ms grid at SCHED_FIFO 99 on each CPU; print the late wake-ups and the steal.
+
+    One thread pinned to each CPU (an unpinned one migrates to whichever CPU is free and sees
+    only a hole of both), and a sampler of ``/proc/stat``'s steal column every 10 ms (the time
+    the hypervisor ran something else on the VM's CPU). A hole of a FIFO-99 thread is the
+    kernel's (the fair server: up to 50 ms a second on a CPU where FIFO starves normal
+    threads) or the hypervisor's: the steal beside each hole of 15 ms or more tells them apart.
+    """
+    import threading
+    cpus = sorted(os.sched_getaffinity(0))
+    late: list[tuple[int, float, float]] = []  # (cpu, time, lag)
+    steal: list[tuple[float, list[int]]] = []
+
+    def watch(cpu: int) -> None:
+        os.sched_setaffinity(0, {cpu})
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(99))
+        deadline = time.monotonic()
+        end = deadline + seconds
+        while deadline < end:
+            deadline += 0.001
+            time.sleep(max(0.0, deadline - time.monotonic()))
+            lag = time.monotonic() - deadline
+            if lag > LATE_S:  # one hole, one entry: the grid starts again from here
+                late.append((cpu, deadline, lag))
+                deadline = time.monotonic()
+
+    def sample() -> None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(98))
+        names = tuple(f'cpu{c} ' for c in cpus)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            with open('/proc/stat') as stream:
+                ticks = [int(line.split()[8]) for line in stream if line.startswith(names)]
+            steal.append((time.monotonic(), ticks))
+            time.sleep(0.01)
+
+    threads = [threading.Thread(target=watch, args=(c,)) for c in cpus]
+    threads.append(threading.Thread(target=sample))
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    tick = 1.0 / os.sysconf('SC_CLK_TCK')
+    total = [(steal[-1][1][i] - steal[0][1][i]) * tick for i in range(len(cpus))]
+    print(f'{seconds:g} s on a 1 ms grid, one FIFO-99 thread per CPU; steal '
+          + ', '.join(f'cpu{c} {t:.2f} s ({100 * t / seconds:.1f} %)'
+                      for c, t in zip(cpus, total)))
+    for index, cpu in enumerate(cpus):
+        mine = [(t, lag) for c, t, lag in late if c == cpu]
+        long = [(t, lag) for t, lag in mine if lag >= 0.015]
+        stolen = 0
+        for t, lag in long:
+            within = [ticks[index] for when, ticks in steal
+                      if t - 0.02 <= when <= t + lag + 0.03]  # ticks are 10 ms, counted late
+            stolen += bool(within) and within[-1] > within[0]
+        print(f'cpu{cpu}: {len(mine)} wake-ups later than {LATE_S * 1e3:g} ms, longest '
+              f'{max((lag for _, lag in mine), default=0.0) * 1e3:.1f} ms; {len(long)} of 15 ms '
+              f'or more, {stolen} of them with steal on this CPU')
     return 0
 
 
