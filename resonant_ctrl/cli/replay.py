@@ -116,16 +116,6 @@ def _configure(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(handler=run)
 
 
-class _Interrupt:
-    """Set by SIGINT or SIGTERM: the replay stops at its next message and shuts down."""
-
-    requested = False
-
-    @classmethod
-    def handle(cls, signum: int, frame: Any) -> None:
-        cls.requested = True
-
-
 def _error(text: str) -> int:
     print(f'resonant-ctrl replay: error: {text}', file=sys.stderr)
     return 2
@@ -137,11 +127,12 @@ class _Player:
     def __init__(self, topics: dict[str, Any], args: argparse.Namespace) -> None:
         import rclpy
         from resonant_ctrl.nodes.common import rclpy_qos
-        from resonant_ctrl.nodes.common import message_class
+        from resonant_ctrl.nodes.common import message_class, stop_requested
 
         from rclpy.signals import SignalHandlerOptions
 
         self.rclpy = rclpy
+        self.stop_requested = stop_requested
         classes = {}
         for name, info in topics.items():
             try:
@@ -163,7 +154,7 @@ class _Player:
                                                               rclpy_qos(CLOCK_QOS))
 
     def ok(self) -> bool:
-        return not _Interrupt.requested and self.rclpy.ok()
+        return not self.stop_requested() and self.rclpy.ok()
 
     def wait_for_subscribers(self, count: int, timeout: float) -> list[str]:
         """Wait until every publisher has ``count`` subscribers; return the topics short."""
@@ -255,9 +246,8 @@ def run(args: argparse.Namespace) -> int:
         installed / subscribers missing, 1 other errors.
 
     """
-    _Interrupt.requested = False
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _Interrupt.handle)
+    from resonant_ctrl.nodes.common import handle_stop_signals
+    handle_stop_signals()  # the replay stops at its next message and shuts down itself
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         try:

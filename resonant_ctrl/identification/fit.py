@@ -943,9 +943,7 @@ def _output_error(u: NDArray[np.float64], theta: NDArray[np.float64], ratio: flo
     omega0 = (theta[min(2, theta.size - 1)] - theta[0]) / (2.0 * ts)
     voltage_scale = max(0.01 * float(np.max(np.abs(u))), 1e-6)
     first = len(fitted) - coupling.shape[0]
-    # The coupling inputs are nearly collinear: fit their span in an orthonormal basis
-    # (coefficients b on the rows of ``basis``), so that the optimiser's path, and so its
-    # answer, does not hang on rounding; then map back to one coefficient per input.
+    # The coupling's span on orthonormal rows ``basis``, coefficients b (the docstring).
     spreads = np.std(coupling, axis=1) if coupling.shape[0] else np.zeros(0)
     spreads[spreads == 0.0] = 1.0
     if coupling.shape[0]:

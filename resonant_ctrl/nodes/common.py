@@ -440,6 +440,23 @@ def _on_signal(signum: int, frame: Any) -> None:
     _Stop.requested = True
 
 
+def handle_stop_signals() -> None:
+    """
+    Make SIGINT and SIGTERM request a stop (:func:`stop_requested`) instead of raising.
+
+    The process's own handlers, for ``rclpy.init(signal_handler_options=NO)``: rclpy's shut the
+    context down from the signal handler while a callback may still be publishing.
+    """
+    _Stop.requested = False
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
+
+
+def stop_requested() -> bool:
+    """Return whether a signal or :func:`request_stop` asked the process to finish."""
+    return _Stop.requested
+
+
 def enter_realtime_scheduling(node: Node, values: dict[str, Any]) -> RealtimeStatus:
     """
     Apply the node's ``rt_priority``, ``lock_memory``, ``cpus`` and ``freeze_gc``; log it.
@@ -524,9 +541,7 @@ def run_nodes(entries: Sequence[NodeEntry], args: list[str] | None = None,
         argv = rename_deprecated_arguments(argv)
         if exit_process:  # the nodes' own process, however started (ros2 run, launch, run)
             os.environ.update(graph_transport(os.environ))
-        _Stop.requested = False
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, _on_signal)
+        handle_stop_signals()
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except ValueError as error:  # ConfigError: the message names the file and the node
         print(f'[ERROR] {error}', file=sys.stderr)
